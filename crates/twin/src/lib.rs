@@ -1,0 +1,108 @@
+//! The MuJoCo digital twin. MuJoCo stays inside this crate: no other crate of the
+//! workspace depends on mujoco-rs.
+//!
+//! This first part checks the linked MuJoCo and loads MJCF models; the synchronised
+//! twin and the predictor build on it.
+
+use std::path::Path;
+
+use mujoco_rs::prelude::*;
+
+/// The MuJoCo version this crate is built for.
+pub const MUJOCO_VERSION: &str = "3.17.0";
+
+/// Errors of the twin.
+#[derive(Debug)]
+#[non_exhaustive]
+pub enum TwinError {
+    /// The MuJoCo library loaded at run time is not the one this crate was built for.
+    WrongMujoco {
+        /// The version the library reports.
+        found: String,
+    },
+    /// MuJoCo rejected a model.
+    Model {
+        /// The file, or `<string>`.
+        source_name: String,
+        /// MuJoCo's message.
+        message: String,
+    },
+}
+
+impl std::fmt::Display for TwinError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            TwinError::WrongMujoco { found } => {
+                write!(f, "MuJoCo {found} is loaded, but this build needs {MUJOCO_VERSION}")
+            }
+            TwinError::Model { source_name, message } => write!(f, "cannot load {source_name}: {message}"),
+        }
+    }
+}
+
+impl std::error::Error for TwinError {}
+
+/// The version of the MuJoCo library loaded at run time.
+pub fn loaded_mujoco_version() -> String {
+    mujoco_rs::mujoco_version().to_string()
+}
+
+/// Fails unless the loaded MuJoCo is [`MUJOCO_VERSION`].
+pub fn check_mujoco() -> Result<(), TwinError> {
+    let found = loaded_mujoco_version();
+    if found == MUJOCO_VERSION { Ok(()) } else { Err(TwinError::WrongMujoco { found }) }
+}
+
+/// A compiled MuJoCo model, immutable once loaded.
+pub struct Model {
+    inner: MjModel,
+}
+
+impl std::fmt::Debug for Model {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let m = self.inner.ffi();
+        f.debug_struct("Model")
+            .field("nq", &m.nq)
+            .field("nv", &m.nv)
+            .field("nu", &m.nu)
+            .field("nbody", &m.nbody)
+            .finish()
+    }
+}
+
+impl Model {
+    /// Compiles an MJCF document.
+    pub fn from_xml_str(xml: &str) -> Result<Model, TwinError> {
+        check_mujoco()?;
+        MjModel::from_xml_string(xml)
+            .map(|inner| Model { inner })
+            .map_err(|e| TwinError::Model { source_name: "<string>".into(), message: e.to_string() })
+    }
+
+    /// Compiles an MJCF file (relative includes and assets resolve from its directory).
+    pub fn from_xml_file(path: &Path) -> Result<Model, TwinError> {
+        check_mujoco()?;
+        MjModel::from_xml(path)
+            .map(|inner| Model { inner })
+            .map_err(|e| TwinError::Model { source_name: path.display().to_string(), message: e.to_string() })
+    }
+
+    /// Number of position coordinates.
+    pub fn nq(&self) -> usize {
+        usize::try_from(self.inner.ffi().nq).unwrap_or(0)
+    }
+
+    /// Simulation time step, s.
+    pub fn timestep_s(&self) -> f64 {
+        self.inner.ffi().opt.timestep
+    }
+
+    /// Steps a fresh simulation of this model `steps` times and returns its time, s.
+    pub fn simulate_from_rest(&self, steps: usize) -> f64 {
+        let mut data = MjData::new(&self.inner);
+        for _ in 0..steps {
+            data.step();
+        }
+        data.time()
+    }
+}

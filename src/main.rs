@@ -1,0 +1,50 @@
+//! `hrc`: the command-line entry point. It parses arguments and calls into the crates;
+//! every subcommand lives in its own module.
+
+mod buscheck;
+mod logs;
+mod spy;
+
+use clap::{Parser, Subcommand};
+
+include!(concat!(env!("OUT_DIR"), "/lcm_schemas.rs"));
+
+/// A UR10e that talks back: CBF-QP control, MuJoCo-twin prediction and voice dialog,
+/// all over one LCM bus.
+#[derive(Debug, Parser)]
+#[command(name = "hrc", version, about, long_about = None)]
+struct Cli {
+    /// LCM provider URL (udpm://GROUP:PORT?ttl=0, memq://, file:///PATH?mode=r|w).
+    /// Default: liblcm's own, which honours LCM_DEFAULT_URL
+    /// (udpm://239.255.76.67:7667?ttl=0).
+    #[arg(long, global = true, value_name = "URL")]
+    lcm_url: Option<String>,
+
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Start lcm-spy with every project type decodable (builds the type jar first).
+    Spy(spy::SpyArgs),
+    /// Record, replay or inspect LCM logs.
+    #[command(subcommand)]
+    Log(logs::LogCommand),
+    /// Measure the bus: publish a 500 Hz state stream and 120 Hz mocap, receive them on a
+    /// second LCM instance, report latency (median, p99) and losses by sequence number.
+    BusCheck(buscheck::BusCheckArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Spy(args) => spy::run(cli.lcm_url.as_deref(), &args),
+        Command::Log(cmd) => logs::run(cli.lcm_url.as_deref(), &cmd),
+        Command::BusCheck(args) => buscheck::run(cli.lcm_url.as_deref(), &args),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
