@@ -1,0 +1,356 @@
+//! A dense active-set solver for the small, strictly convex QPs of the CBF controller.
+//!
+//! With a diagonal Hessian the QP is a least-distance problem: substituting
+//! `x = G^{-1/2} y − G^{-1} a` turns it into
+//!
+//! ```text
+//! minimise ‖y‖   subject to   E y ≥ f,   E = C G^{-1/2},   f = b + C G^{-1} a.
+//! ```
+//!
+//! Lawson and Hanson (*Solving Least Squares Problems*, ch. 23) solve that exactly through
+//! one non-negative least-squares problem, `min ‖Ẽ u − e‖, u ≥ 0` with
+//! `Ẽ = [Eᵀ; fᵀ]` and `e = (0, …, 0, 1)`: if the residual `r = Ẽ u − e` vanishes the
+//! constraints are inconsistent, otherwise `y = −r₁..ₙ / rₙ₊₁`. The NNLS is solved by
+//! their active-set method; the least-squares problems on the passive set are solved by
+//! modified Gram–Schmidt QR. Finite termination; an iteration cap turns cycling into a
+//! `NumericalFailure` status. All storage is allocated in [`ActiveSetSolver::new`].
+
+use crate::qp::{Qp, QpSolver, QpStatus, dot};
+
+/// The solver and its workspace, sized for problems up to `max_n` variables and `max_m` rows.
+#[derive(Debug, Clone)]
+pub struct ActiveSetSolver {
+    max_n: usize,
+    max_m: usize,
+    /// Ẽ, column-major: column i is row i of E followed by f_i (length n + 1).
+    e: Vec<f64>,
+    u: Vec<f64>,
+    z: Vec<f64>,
+    w: Vec<f64>,
+    passive: Vec<bool>,
+    blocked: Vec<bool>,
+    list: Vec<usize>,
+    q: Vec<f64>,
+    r: Vec<f64>,
+    rhs: Vec<f64>,
+    resid: Vec<f64>,
+    xp: Vec<f64>,
+    /// Outer iterations of the last solve.
+    pub iterations: usize,
+}
+
+impl ActiveSetSolver {
+    /// A solver for up to `max_n` variables and `max_m` rows.
+    pub fn new(max_n: usize, max_m: usize) -> Self {
+        let p = max_n + 1;
+        ActiveSetSolver {
+            max_n,
+            max_m,
+            e: vec![0.0; p * max_m],
+            u: vec![0.0; max_m],
+            z: vec![0.0; max_m],
+            w: vec![0.0; max_m],
+            passive: vec![false; max_m],
+            blocked: vec![false; max_m],
+            list: Vec::with_capacity(max_m),
+            q: vec![0.0; p * p],
+            r: vec![0.0; p * p],
+            rhs: vec![0.0; p],
+            resid: vec![0.0; p],
+            xp: vec![0.0; max_n],
+            iterations: 0,
+        }
+    }
+
+    /// Least squares on the passive columns: z_P = argmin ‖Ẽ_P z − e‖. Returns false if the
+    /// passive columns are numerically dependent.
+    fn passive_least_squares(&mut self, p: usize) -> bool {
+        let k = self.list.len();
+        if k > p {
+            return false;
+        }
+        // Modified Gram–Schmidt: Ẽ_P = Q R, Q is p × k (column-major), R is k × k.
+        for (c, &col) in self.list.iter().enumerate() {
+            self.q[c * p..(c + 1) * p].copy_from_slice(&self.e[col * p..(col + 1) * p]);
+        }
+        for c in 0..k {
+            for prev in 0..c {
+                let (head, tail) = self.q.split_at_mut(c * p);
+                let qp = &head[prev * p..(prev + 1) * p];
+                let qc = &mut tail[..p];
+                let proj = dot(qp, qc);
+                self.r[prev * p + c] = proj;
+                for i in 0..p {
+                    qc[i] -= proj * qp[i];
+                }
+            }
+            let qc = &mut self.q[c * p..(c + 1) * p];
+            let norm = dot(qc, qc).sqrt();
+            let scale = dot(
+                &self.e[self.list[c] * p..(self.list[c] + 1) * p],
+                &self.e[self.list[c] * p..(self.list[c] + 1) * p],
+            )
+            .sqrt()
+            .max(1e-300);
+            if norm <= 1e-12 * scale {
+                return false;
+            }
+            for v in qc.iter_mut() {
+                *v /= norm;
+            }
+            self.r[c * p + c] = norm;
+        }
+        // R z = Qᵀ e, with e = unit vector of the last coordinate.
+        for c in 0..k {
+            self.rhs[c] = self.q[c * p + (p - 1)];
+        }
+        for c in (0..k).rev() {
+            let mut s = self.rhs[c];
+            for d in c + 1..k {
+                s -= self.r[c * p + d] * self.z[self.list[d]];
+            }
+            self.z[self.list[c]] = s / self.r[c * p + c];
+        }
+        true
+    }
+
+    fn residual(&mut self, p: usize, m: usize) {
+        self.resid[..p].fill(0.0);
+        self.resid[p - 1] = -1.0;
+        for i in 0..m {
+            let ui = self.u[i];
+            if ui != 0.0 {
+                for r in 0..p {
+                    self.resid[r] += self.e[i * p + r] * ui;
+                }
+            }
+        }
+    }
+}
+
+impl ActiveSetSolver {
+    /// Re-solves `min ½‖y‖², E_A y = f_A` on the passive (active-constraint) set: with
+    /// `E_Aᵀ = Q R` (modified Gram–Schmidt), `w = R⁻ᵀ f_A`, `y = Q w` and the multipliers
+    /// `λ = R⁻¹ w`. Kept if the multipliers are non-negative and the point is at least as
+    /// feasible as the NNLS answer.
+    fn polish(&mut self, qp: &Qp, p: usize, x: &mut [f64]) {
+        let n = p - 1;
+        let k = self.list.len();
+        if k == 0 || k > n {
+            return;
+        }
+        // Q (n × k, column-major in `q`), R (k × k in `r`).
+        for (c, &col) in self.list.iter().enumerate() {
+            self.q[c * n..(c + 1) * n].copy_from_slice(&self.e[col * p..col * p + n]);
+        }
+        for c in 0..k {
+            for prev in 0..c {
+                let (head, tail) = self.q.split_at_mut(c * n);
+                let qp_ = &head[prev * n..(prev + 1) * n];
+                let qc = &mut tail[..n];
+                let proj = dot(qp_, qc);
+                self.r[prev * p + c] = proj;
+                for i in 0..n {
+                    qc[i] -= proj * qp_[i];
+                }
+            }
+            let qc = &mut self.q[c * n..(c + 1) * n];
+            let norm = dot(qc, qc).sqrt();
+            if norm.is_nan() || norm <= 1e-12 {
+                return;
+            }
+            for v in qc.iter_mut() {
+                *v /= norm;
+            }
+            self.r[c * p + c] = norm;
+        }
+        // w = R⁻ᵀ f_A (forward substitution), into `rhs`.
+        for c in 0..k {
+            let mut sum = self.e[self.list[c] * p + n];
+            for prev in 0..c {
+                sum -= self.r[prev * p + c] * self.rhs[prev];
+            }
+            self.rhs[c] = sum / self.r[c * p + c];
+        }
+        // λ = R⁻¹ w (back substitution), into `resid`.
+        for c in (0..k).rev() {
+            let mut sum = self.rhs[c];
+            for d in c + 1..k {
+                sum -= self.r[c * p + d] * self.resid[d];
+            }
+            self.resid[c] = sum / self.r[c * p + c];
+        }
+        if self.resid[..k].iter().any(|l| *l < -1e-9 || !l.is_finite()) {
+            return;
+        }
+        // y = Q w, then x (kept in `xp` until accepted).
+        let before = qp.max_violation(x);
+        for j in 0..n {
+            let y: f64 = (0..k).map(|c| self.q[c * n + j] * self.rhs[c]).sum();
+            self.xp[j] = y / qp.g[j].sqrt() - qp.a[j] / qp.g[j];
+        }
+        if qp.max_violation(&self.xp[..n]) <= before.max(1e-12) {
+            x[..n].copy_from_slice(&self.xp[..n]);
+        }
+    }
+}
+
+impl QpSolver for ActiveSetSolver {
+    fn name(&self) -> &'static str {
+        "active-set"
+    }
+
+    fn solve(&mut self, qp: &Qp, x: &mut [f64]) -> QpStatus {
+        let (n, m) = (qp.n(), qp.m());
+        if n > self.max_n || m > self.max_m || x.len() < n || !qp.is_well_formed() {
+            return QpStatus::NumericalFailure;
+        }
+        let p = n + 1;
+        self.iterations = 0;
+        // Ẽ columns: E_i = c_i ∘ g^{-1/2}, f_i = b_i + Σ_j c_ij a_j / g_j.
+        for i in 0..m {
+            let row = qp.row(i);
+            let col = &mut self.e[i * p..(i + 1) * p];
+            let mut f = qp.b[i];
+            for j in 0..n {
+                col[j] = row[j] / qp.g[j].sqrt();
+                f += row[j] * qp.a[j] / qp.g[j];
+            }
+            col[n] = f;
+        }
+        self.u[..m].fill(0.0);
+        self.passive[..m].fill(false);
+        self.blocked[..m].fill(false);
+        self.list.clear();
+
+        let max_outer = 3 * m + 10;
+        let mut inner_total = 0;
+        let mut failed = false;
+        'outer: loop {
+            self.residual(p, m);
+            // w = Ẽᵀ (e − Ẽ u) = −Ẽᵀ r.
+            let mut best = None;
+            let mut best_w = 1e-14;
+            for i in 0..m {
+                if self.passive[i] || self.blocked[i] {
+                    continue;
+                }
+                let wi = -dot(&self.e[i * p..(i + 1) * p], &self.resid[..p]);
+                self.w[i] = wi;
+                if wi > best_w {
+                    best_w = wi;
+                    best = Some(i);
+                }
+            }
+            let Some(t) = best else { break };
+            self.iterations += 1;
+            if self.iterations > max_outer {
+                failed = true;
+                break 'outer;
+            }
+            self.passive[t] = true;
+            self.list.push(t);
+            let mut first = true;
+            loop {
+                inner_total += 1;
+                if inner_total > 10 * m + 50 {
+                    failed = true;
+                    break 'outer;
+                }
+                if !self.passive_least_squares(p) || (first && self.z[t] <= 0.0) {
+                    if first {
+                        // The new column does not help (dependent, or rounding): skip it
+                        // until the passive set changes.
+                        self.passive[t] = false;
+                        self.list.retain(|&i| i != t);
+                        self.blocked[t] = true;
+                        break;
+                    }
+                    failed = true;
+                    break 'outer;
+                }
+                first = false;
+                if self.list.iter().all(|&i| self.z[i] > 0.0) {
+                    for &i in &self.list {
+                        self.u[i] = self.z[i];
+                    }
+                    self.blocked[..m].fill(false);
+                    break;
+                }
+                // Step back towards u until a passive variable reaches zero.
+                let mut alpha = 1.0f64;
+                for &i in &self.list {
+                    if self.z[i] <= 0.0 {
+                        let a = self.u[i] / (self.u[i] - self.z[i]);
+                        alpha = alpha.min(a);
+                    }
+                }
+                for &i in &self.list {
+                    self.u[i] += alpha * (self.z[i] - self.u[i]);
+                }
+                let (u, passive) = (&mut self.u, &mut self.passive);
+                self.list.retain(|&i| {
+                    if u[i] <= 1e-15 {
+                        u[i] = 0.0;
+                        passive[i] = false;
+                        false
+                    } else {
+                        true
+                    }
+                });
+            }
+        }
+        self.residual(p, m);
+        let rn = self.resid[n];
+        let rnorm = dot(&self.resid[..p], &self.resid[..p]).sqrt();
+        // A vanishing residual is Lawson and Hanson's certificate of inconsistency; it
+        // is also where a breakdown of the passive-set factorisation happens.
+        if rnorm < 1e-9 || rn.abs() < 1e-12 {
+            return QpStatus::Infeasible;
+        }
+        if failed {
+            return QpStatus::NumericalFailure;
+        }
+        for (j, xj) in x.iter_mut().enumerate().take(n) {
+            let y = -self.resid[j] / rn;
+            *xj = y / qp.g[j].sqrt() - qp.a[j] / qp.g[j];
+        }
+        // The division by r_{n+1} loses digits when ‖y‖ is large (large task slacks);
+        // polish: solve the equality-constrained problem on the active set found.
+        self.polish(qp, p, x);
+        // Guard against an inaccurate answer near infeasibility.
+        let scale = 1.0 + qp.b[..m].iter().fold(0.0f64, |s, v| s.max(v.abs()));
+        if qp.max_violation(x) > 1e-7 * scale {
+            return QpStatus::Infeasible;
+        }
+        QpStatus::Solved
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unconstrained_bounded_and_infeasible() {
+        let mut qp = Qp::with_capacity(3, 8);
+        let mut s = ActiveSetSolver::new(3, 8);
+        let mut x = [0.0; 3];
+        qp.reset(2).expect("fits");
+        qp.g[..2].copy_from_slice(&[2.0, 2.0]);
+        qp.a[..2].copy_from_slice(&[-2.0, -4.0]); // min (x-1)^2 + (y-2)^2
+        assert_eq!(s.solve(&qp, &mut x), QpStatus::Solved);
+        assert!((x[0] - 1.0).abs() < 1e-12 && (x[1] - 2.0).abs() < 1e-12);
+        qp.push_row(&[-1.0, -1.0], -1.0).expect("fits"); // x + y <= 1
+        assert_eq!(s.solve(&qp, &mut x), QpStatus::Solved);
+        // Projection of (1, 2) onto x + y <= 1: (0, 1).
+        assert!((x[0] - 0.0).abs() < 1e-10 && (x[1] - 1.0).abs() < 1e-10, "{x:?}");
+        qp.push_bounds(0, 0.5, 10.0).expect("fits");
+        assert_eq!(s.solve(&qp, &mut x), QpStatus::Solved);
+        assert!((x[0] - 0.5).abs() < 1e-10 && (x[1] - 0.5).abs() < 1e-10, "{x:?}");
+        qp.push_row(&[0.0, 1.0], 0.9).expect("fits"); // y >= 0.9 contradicts x >= 0.5, x + y <= 1
+        assert_eq!(s.solve(&qp, &mut x), QpStatus::Infeasible);
+        qp.b[0] = f64::NAN;
+        assert_eq!(s.solve(&qp, &mut x), QpStatus::NumericalFailure);
+    }
+}
