@@ -34,7 +34,8 @@ pub struct ActiveSetSolver {
     r: Vec<f64>,
     rhs: Vec<f64>,
     resid: Vec<f64>,
-    xp: Vec<f64>,
+    kkt: Vec<f64>,
+    sol: Vec<f64>,
     /// Outer iterations of the last solve.
     pub iterations: usize,
 }
@@ -57,7 +58,8 @@ impl ActiveSetSolver {
             r: vec![0.0; p * p],
             rhs: vec![0.0; p],
             resid: vec![0.0; p],
-            xp: vec![0.0; max_n],
+            kkt: vec![0.0; (2 * max_n) * (2 * max_n + 1)],
+            sol: vec![0.0; 2 * max_n],
             iterations: 0,
         }
     }
@@ -129,68 +131,77 @@ impl ActiveSetSolver {
 }
 
 impl ActiveSetSolver {
-    /// Re-solves `min ½‖y‖², E_A y = f_A` on the passive (active-constraint) set: with
-    /// `E_Aᵀ = Q R` (modified Gram–Schmidt), `w = R⁻ᵀ f_A`, `y = Q w` and the multipliers
-    /// `λ = R⁻¹ w`. Kept if the multipliers are non-negative and the point is at least as
-    /// feasible as the NNLS answer.
+    /// Re-solves the problem with the constraints of the passive set (the active rows)
+    /// as equalities, from its KKT system in the original variables,
+    ///
+    /// ```text
+    /// [diag(g)  −C_Aᵀ] [x]   [−a ]
+    /// [C_A       0   ] [λ] = [b_A],
+    /// ```
+    ///
+    /// by Gaussian elimination with partial pivoting. The least-distance form loses
+    /// digits when a slack is large (its variable is scaled by `√(2 l)`); the original
+    /// variables do not. Kept if the multipliers are non-negative and the point is at
+    /// least as feasible as the NNLS answer, or feasible to 1e-9 (relative).
     fn polish(&mut self, qp: &Qp, p: usize, x: &mut [f64]) {
         let n = p - 1;
         let k = self.list.len();
         if k == 0 || k > n {
             return;
         }
-        // Q (n × k, column-major in `q`), R (k × k in `r`).
-        for (c, &col) in self.list.iter().enumerate() {
-            self.q[c * n..(c + 1) * n].copy_from_slice(&self.e[col * p..col * p + n]);
+        let s = n + k;
+        let kkt = &mut self.kkt;
+        kkt[..s * (s + 1)].fill(0.0);
+        // Row-major s × (s + 1), last column the right-hand side.
+        let w = s + 1;
+        for j in 0..n {
+            kkt[j * w + j] = qp.g[j];
+            kkt[j * w + s] = -qp.a[j];
         }
-        for c in 0..k {
-            for prev in 0..c {
-                let (head, tail) = self.q.split_at_mut(c * n);
-                let qp_ = &head[prev * n..(prev + 1) * n];
-                let qc = &mut tail[..n];
-                let proj = dot(qp_, qc);
-                self.r[prev * p + c] = proj;
-                for i in 0..n {
-                    qc[i] -= proj * qp_[i];
-                }
+        for (r, &i) in self.list.iter().enumerate() {
+            let row = qp.row(i);
+            for j in 0..n {
+                kkt[j * w + n + r] = -row[j];
+                kkt[(n + r) * w + j] = row[j];
             }
-            let qc = &mut self.q[c * n..(c + 1) * n];
-            let norm = dot(qc, qc).sqrt();
-            if norm.is_nan() || norm <= 1e-12 {
+            kkt[(n + r) * w + s] = qp.b[i];
+        }
+        for col in 0..s {
+            let (piv, big) =
+                (col..s).map(|r| (r, kkt[r * w + col].abs())).fold((col, 0.0), |a, b| if b.1 > a.1 { b } else { a });
+            if big.is_nan() || big < 1e-14 {
                 return;
             }
-            for v in qc.iter_mut() {
-                *v /= norm;
+            if piv != col {
+                for c in 0..w {
+                    kkt.swap(piv * w + c, col * w + c);
+                }
             }
-            self.r[c * p + c] = norm;
-        }
-        // w = R⁻ᵀ f_A (forward substitution), into `rhs`.
-        for c in 0..k {
-            let mut sum = self.e[self.list[c] * p + n];
-            for prev in 0..c {
-                sum -= self.r[prev * p + c] * self.rhs[prev];
+            let d = kkt[col * w + col];
+            for r in col + 1..s {
+                let f = kkt[r * w + col] / d;
+                if f != 0.0 {
+                    for c in col..w {
+                        kkt[r * w + c] -= f * kkt[col * w + c];
+                    }
+                }
             }
-            self.rhs[c] = sum / self.r[c * p + c];
         }
-        // λ = R⁻¹ w (back substitution), into `resid`.
-        for c in (0..k).rev() {
-            let mut sum = self.rhs[c];
-            for d in c + 1..k {
-                sum -= self.r[c * p + d] * self.resid[d];
+        for r in (0..s).rev() {
+            let mut v = kkt[r * w + s];
+            for c in r + 1..s {
+                v -= kkt[r * w + c] * self.sol[c];
             }
-            self.resid[c] = sum / self.r[c * p + c];
+            self.sol[r] = v / kkt[r * w + r];
         }
-        if self.resid[..k].iter().any(|l| *l < -1e-9 || !l.is_finite()) {
+        let lam_max = self.sol[n..s].iter().fold(0.0f64, |a, l| a.max(l.abs()));
+        if self.sol[..s].iter().any(|v| !v.is_finite()) || self.sol[n..s].iter().any(|l| *l < -1e-9 * (1.0 + lam_max)) {
             return;
         }
-        // y = Q w, then x (kept in `xp` until accepted).
         let before = qp.max_violation(x);
-        for j in 0..n {
-            let y: f64 = (0..k).map(|c| self.q[c * n + j] * self.rhs[c]).sum();
-            self.xp[j] = y / qp.g[j].sqrt() - qp.a[j] / qp.g[j];
-        }
-        if qp.max_violation(&self.xp[..n]) <= before.max(1e-12) {
-            x[..n].copy_from_slice(&self.xp[..n]);
+        let scale = 1.0 + qp.b[..qp.m()].iter().fold(0.0f64, |s, v| s.max(v.abs()));
+        if qp.max_violation(&self.sol[..n]) <= before.max(1e-9 * scale) {
+            x[..n].copy_from_slice(&self.sol[..n]);
         }
     }
 }

@@ -83,7 +83,7 @@ impl QpSolver for ClarabelSolver {
         match solver.solution.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => {
                 x[..n].copy_from_slice(&solver.solution.x);
-                polish(qp, &mut x[..n]);
+                polish(qp, &solver.solution.s, &solver.solution.z, &mut x[..n]);
                 QpStatus::Solved
             }
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => QpStatus::Infeasible,
@@ -92,13 +92,14 @@ impl QpSolver for ClarabelSolver {
     }
 }
 
-/// Solves the KKT system of the rows active at `x` and keeps the result if it is a
-/// valid optimum (feasible, non-negative multipliers).
-fn polish(qp: &Qp, x: &mut [f64]) {
+/// Solves the KKT system of the rows the interior point leaves active (dual larger than
+/// slack, `z_i > s_i`) and keeps the result if it is a valid optimum (feasible,
+/// non-negative multipliers).
+fn polish(qp: &Qp, s: &[f64], z: &[f64], x: &mut [f64]) {
     use nalgebra::{DMatrix, DVector};
     let (n, m) = (qp.n(), qp.m());
     let scale = 1.0 + qp.b[..m].iter().fold(0.0f64, |s, v| s.max(v.abs()));
-    let active: Vec<usize> = (0..m).filter(|&i| crate::qp::dot(qp.row(i), x) - qp.b[i] <= 1e-7 * scale).collect();
+    let active: Vec<usize> = (0..m).filter(|&i| z[i] > s[i]).collect();
     let k = active.len();
     if k > n {
         return;

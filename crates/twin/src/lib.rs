@@ -1,12 +1,18 @@
 //! The MuJoCo digital twin. MuJoCo stays inside this crate: no other crate of the
 //! workspace depends on mujoco-rs.
 //!
-//! This first part checks the linked MuJoCo and loads MJCF models; the synchronised
-//! twin and the predictor build on it.
+//! - [`check_mujoco`], [`Model`]: the linked MuJoCo and MJCF loading;
+//! - [`plant`]: the simulated robot (a separate MuJoCo instance with latency, noise and
+//!   model mismatch) that offline runs use instead of the real UR10e.
+
+pub mod plant;
+pub mod sim_node;
 
 use std::path::Path;
 
 use mujoco_rs::prelude::*;
+
+pub use plant::{Plant, PlantConfig, PlantState};
 
 /// The MuJoCo version this crate is built for.
 pub const MUJOCO_VERSION: &str = "3.17.0";
@@ -20,6 +26,22 @@ pub enum TwinError {
         /// The version the library reports.
         found: String,
     },
+    /// A name the code relies on is not in the model.
+    MissingName {
+        /// What kind of element.
+        kind: String,
+        /// The name.
+        name: String,
+    },
+    /// A configuration value is out of range.
+    Config {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The bus failed.
+    Bus(String),
     /// MuJoCo rejected a model.
     Model {
         /// The file, or `<string>`.
@@ -36,6 +58,9 @@ impl std::fmt::Display for TwinError {
                 write!(f, "MuJoCo {found} is loaded, but this build needs {MUJOCO_VERSION}")
             }
             TwinError::Model { source_name, message } => write!(f, "cannot load {source_name}: {message}"),
+            TwinError::Bus(e) => write!(f, "bus: {e}"),
+            TwinError::MissingName { kind, name } => write!(f, "the model has no {kind} named {name:?}"),
+            TwinError::Config { field, value } => write!(f, "{field} = {value} is out of range"),
         }
     }
 }

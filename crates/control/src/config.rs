@@ -1,0 +1,346 @@
+//! The cell configuration (`config/cell.toml`): CBF gains, limits, watchdog, workspace,
+//! operator and obstacles.
+//!
+//! Every field is required and unknown fields are refused, so a missing or misspelt limit
+//! fails at start-up with its name; [`CellConfig::validate`] then checks ranges and names
+//! the offending field. Safety limits have no defaults in the code.
+
+use serde::Deserialize;
+
+use hrc_cbf::{CbfParams, Plane, Shape};
+use nalgebra::{Point3, UnitQuaternion, Vector3};
+
+/// The configuration shipped for the paper's cell.
+pub const DEFAULT_CELL_TOML: &str = include_str!("../../../config/cell.toml");
+
+/// The whole cell configuration.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CellConfig {
+    /// CBF gains and period.
+    pub cbf: CbfSection,
+    /// Joint limits beyond the URDF's.
+    pub limits: LimitsSection,
+    /// Input freshness and task progress.
+    pub watchdog: WatchdogSection,
+    /// Goal box and half-spaces.
+    pub workspace: WorkspaceSection,
+    /// The tracked operator.
+    pub operator: OperatorSection,
+    /// Tracked objects.
+    pub obstacles: Vec<ObstacleSection>,
+}
+
+/// `[cbf]`
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct CbfSection {
+    pub rho_task: f64,
+    pub rho_joint: f64,
+    pub rho_obstacle: f64,
+    pub gamma_task: f64,
+    pub gamma_joint: f64,
+    pub gamma_obstacle: f64,
+    pub gamma_workspace: f64,
+    pub slack_weight: f64,
+    pub dt_s: f64,
+}
+
+/// `[limits]`
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimitsSection {
+    /// Joint acceleration bound, rad/s².
+    pub accel_max_radps2: f64,
+    /// Smallest speed scale a task may ask for.
+    pub speed_scale_min: f64,
+}
+
+/// `[watchdog]`
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WatchdogSection {
+    /// State older than this many control periods stops the arm.
+    pub state_timeout_periods: u32,
+    /// Validity of a command after it is computed, s.
+    pub command_validity_s: f64,
+    /// Window of the stall detector, s.
+    pub stall_time_s: f64,
+    /// Progress below which the task counts as stalled over the window, m.
+    pub stall_progress_m: f64,
+}
+
+/// `[workspace]`
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorkspaceSection {
+    /// Lower corner of the goal box, world frame, m.
+    pub goal_min_m: [f64; 3],
+    /// Upper corner of the goal box, world frame, m.
+    pub goal_max_m: [f64; 3],
+    /// Half-spaces every moving capsule stays in.
+    pub planes: Vec<PlaneSection>,
+}
+
+/// `[[workspace.planes]]`: `normal · p ≥ offset_m`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlaneSection {
+    /// Normal (normalised on load; must not be zero).
+    pub normal: [f64; 3],
+    /// Offset, m.
+    pub offset_m: f64,
+}
+
+/// `[operator]`
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OperatorSection {
+    /// Mocap rigid-body name.
+    pub body: String,
+    /// Radius of the sphere around the tracked point, m.
+    pub radius_m: f64,
+    /// Separation kept between arm and that sphere, m (hard).
+    pub separation_m: f64,
+    /// Older mocap stops the arm, s.
+    pub max_age_s: f64,
+}
+
+/// Obstacle shape, in the rigid body's frame.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, tag = "type", rename_all = "lowercase")]
+#[allow(missing_docs)]
+pub enum ShapeSection {
+    Sphere { radius_m: f64 },
+    Box { half_extents_m: [f64; 3] },
+    Cylinder { radius_m: f64, half_height_m: f64 },
+}
+
+/// `[[obstacles]]`
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleSection {
+    /// Mocap rigid-body name.
+    pub body: String,
+    /// Shape around the body's tracked pose.
+    pub shape: ShapeSection,
+    /// Nominal clearance, m.
+    pub clearance_m: f64,
+    /// Floor of any relaxation, m.
+    pub min_clearance_m: f64,
+    /// Whether the operator may accept a smaller clearance.
+    pub relaxable: bool,
+    /// Older mocap stops the arm, s.
+    pub max_age_s: f64,
+}
+
+/// A configuration that cannot be used, with the field's path.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ConfigError {
+    /// Dotted path of the field (`obstacles[0].clearance_m`), or the file.
+    pub field: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl std::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.field, self.message)
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+fn err(field: impl Into<String>, message: impl Into<String>) -> ConfigError {
+    ConfigError { field: field.into(), message: message.into() }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(err(field, format!("must be finite and > 0, is {v}"))) }
+}
+
+fn non_negative(field: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(err(field, format!("must be finite and >= 0, is {v}"))) }
+}
+
+impl CellConfig {
+    /// Parses and validates a TOML document; `origin` names it in errors.
+    pub fn from_toml(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let cfg: CellConfig = toml::from_str(text).map_err(|e| err(origin, e.to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// The shipped configuration of the paper's cell.
+    pub fn default_cell() -> Result<Self, ConfigError> {
+        Self::from_toml(DEFAULT_CELL_TOML, "config/cell.toml (embedded)")
+    }
+
+    /// Checks every range; the error names the first bad field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let c = &self.cbf;
+        for (f, v) in [
+            ("cbf.rho_task", c.rho_task),
+            ("cbf.rho_joint", c.rho_joint),
+            ("cbf.rho_obstacle", c.rho_obstacle),
+            ("cbf.gamma_task", c.gamma_task),
+            ("cbf.gamma_joint", c.gamma_joint),
+            ("cbf.gamma_obstacle", c.gamma_obstacle),
+            ("cbf.gamma_workspace", c.gamma_workspace),
+            ("cbf.slack_weight", c.slack_weight),
+            ("cbf.dt_s", c.dt_s),
+            ("limits.accel_max_radps2", self.limits.accel_max_radps2),
+            ("watchdog.command_validity_s", self.watchdog.command_validity_s),
+            ("watchdog.stall_time_s", self.watchdog.stall_time_s),
+            ("operator.radius_m", self.operator.radius_m),
+            ("operator.separation_m", self.operator.separation_m),
+            ("operator.max_age_s", self.operator.max_age_s),
+        ] {
+            positive(f, v)?;
+        }
+        non_negative("watchdog.stall_progress_m", self.watchdog.stall_progress_m)?;
+        let s = self.limits.speed_scale_min;
+        if !(s.is_finite() && s > 0.0 && s <= 1.0) {
+            return Err(err("limits.speed_scale_min", format!("must be in (0, 1], is {s}")));
+        }
+        if self.watchdog.state_timeout_periods == 0 {
+            return Err(err("watchdog.state_timeout_periods", "must be at least 1"));
+        }
+        for i in 0..3 {
+            let (lo, hi) = (self.workspace.goal_min_m[i], self.workspace.goal_max_m[i]);
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return Err(err(
+                    format!("workspace.goal_min_m[{i}]"),
+                    format!("must be finite and below goal_max_m ({lo} vs {hi})"),
+                ));
+            }
+        }
+        for (k, p) in self.workspace.planes.iter().enumerate() {
+            let n = Vector3::from(p.normal).norm();
+            if !(n.is_finite() && n > 1e-9) {
+                return Err(err(format!("workspace.planes[{k}].normal"), "must be a non-zero vector"));
+            }
+            if !p.offset_m.is_finite() {
+                return Err(err(format!("workspace.planes[{k}].offset_m"), "must be finite"));
+            }
+        }
+        if self.operator.body.is_empty() {
+            return Err(err("operator.body", "must name a mocap rigid body"));
+        }
+        for (k, o) in self.obstacles.iter().enumerate() {
+            let f = |name: &str| format!("obstacles[{k}].{name}");
+            if o.body.is_empty() || o.body == self.operator.body {
+                return Err(err(f("body"), "must name a mocap rigid body other than the operator"));
+            }
+            if self.obstacles[..k].iter().any(|p| p.body == o.body) {
+                return Err(err(f("body"), format!("{} is configured twice", o.body)));
+            }
+            match o.shape {
+                ShapeSection::Sphere { radius_m } => positive(&f("shape.radius_m"), radius_m)?,
+                ShapeSection::Box { half_extents_m } => {
+                    for (i, v) in half_extents_m.iter().enumerate() {
+                        positive(&f(&format!("shape.half_extents_m[{i}]")), *v)?;
+                    }
+                }
+                ShapeSection::Cylinder { radius_m, half_height_m } => {
+                    positive(&f("shape.radius_m"), radius_m)?;
+                    positive(&f("shape.half_height_m"), half_height_m)?;
+                }
+            }
+            non_negative(&f("clearance_m"), o.clearance_m)?;
+            non_negative(&f("min_clearance_m"), o.min_clearance_m)?;
+            if o.min_clearance_m > o.clearance_m {
+                return Err(err(f("min_clearance_m"), "must not exceed clearance_m"));
+            }
+            positive(&f("max_age_s"), o.max_age_s)?;
+        }
+        self.cbf_params().validate().map_err(|e| err(format!("cbf.{}", e.field), e.to_string()))?;
+        Ok(())
+    }
+
+    /// The CBF parameters this configuration gives.
+    pub fn cbf_params(&self) -> CbfParams {
+        let c = &self.cbf;
+        CbfParams {
+            rho_task: c.rho_task,
+            rho_joint: c.rho_joint,
+            rho_obstacle: c.rho_obstacle,
+            gamma_task: c.gamma_task,
+            gamma_joint: c.gamma_joint,
+            gamma_obstacle: c.gamma_obstacle,
+            gamma_workspace: c.gamma_workspace,
+            slack_weight: c.slack_weight,
+            dt_s: c.dt_s,
+            accel_max_radps2: self.limits.accel_max_radps2,
+            planes: self
+                .workspace
+                .planes
+                .iter()
+                .map(|p| {
+                    let n = Vector3::from(p.normal);
+                    let norm = n.norm();
+                    Plane { normal: n / norm, offset_m: p.offset_m / norm }
+                })
+                .collect(),
+        }
+    }
+
+    /// Whether a TCP goal lies in the goal box.
+    pub fn goal_in_workspace(&self, g: &Point3<f64>) -> bool {
+        (0..3).all(|i| g[i] >= self.workspace.goal_min_m[i] && g[i] <= self.workspace.goal_max_m[i])
+    }
+}
+
+impl ShapeSection {
+    /// The shape at a tracked pose.
+    pub fn at(&self, center: Point3<f64>, rotation: UnitQuaternion<f64>) -> Shape {
+        match *self {
+            ShapeSection::Sphere { radius_m } => Shape::Sphere { center, radius_m },
+            ShapeSection::Box { half_extents_m } => {
+                Shape::Box { center, rotation, half_extents_m: Vector3::from(half_extents_m) }
+            }
+            ShapeSection::Cylinder { radius_m, half_height_m } => {
+                Shape::Cylinder { center, rotation, radius_m, half_height_m }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_configuration_is_valid() {
+        let c = CellConfig::default_cell().expect("valid");
+        assert_eq!(c.obstacles[0].body, "turtlebot");
+        assert!(c.obstacles[0].relaxable);
+        assert_eq!(c.cbf_params().planes.len(), 1);
+    }
+
+    #[test]
+    fn missing_and_out_of_range_fields_are_named() {
+        let without = DEFAULT_CELL_TOML.replace("separation_m = 0.25\n", "");
+        let e = CellConfig::from_toml(&without, "t.toml").expect_err("missing");
+        assert!(e.message.contains("separation_m"), "{e}");
+        for (from, to, field) in [
+            ("clearance_m = 0.20", "clearance_m = -0.1", "obstacles[0].clearance_m"),
+            ("min_clearance_m = 0.05", "min_clearance_m = 0.5", "obstacles[0].min_clearance_m"),
+            ("accel_max_radps2 = 40.0", "accel_max_radps2 = nan", "limits.accel_max_radps2"),
+            ("separation_m = 0.25", "separation_m = 0.0", "operator.separation_m"),
+            ("speed_scale_min = 0.05", "speed_scale_min = 1.5", "limits.speed_scale_min"),
+            ("state_timeout_periods = 3", "state_timeout_periods = 0", "watchdog.state_timeout_periods"),
+            ("normal = [0.0, 0.0, 1.0]", "normal = [0.0, 0.0, 0.0]", "workspace.planes[0].normal"),
+            ("goal_min_m = [-1.25, -0.95, 0.02]", "goal_min_m = [1.25, -0.95, 0.02]", "workspace.goal_min_m[0]"),
+        ] {
+            let text = DEFAULT_CELL_TOML.replace(from, to);
+            assert_ne!(text, DEFAULT_CELL_TOML, "{from}");
+            let e = CellConfig::from_toml(&text, "t.toml").expect_err(to);
+            assert_eq!(e.field, field, "{e}");
+        }
+        let unknown = DEFAULT_CELL_TOML.replace("rho_task = 5.0", "rho_task = 5.0\nrho_taks = 1.0");
+        let e = CellConfig::from_toml(&unknown, "t.toml").expect_err("unknown field");
+        assert!(e.message.contains("rho_taks"), "{e}");
+    }
+}

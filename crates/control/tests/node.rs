@@ -1,0 +1,197 @@
+//! The controller node with an explicit clock: watchdog, invalid input, task validation.
+
+use hrc_cbf::ActiveSetSolver;
+use hrc_control::{CellConfig, ControllerNode, ur10e_model};
+use hrc_msgs::hrc;
+
+const HOME: [f64; 6] = hrc_control::HOME_Q_RAD;
+const MS: i64 = 1000;
+
+fn node() -> ControllerNode {
+    ControllerNode::new(
+        CellConfig::default_cell().expect("valid"),
+        ur10e_model().expect("urdf"),
+        Box::new(ActiveSetSolver::new(16, 128)),
+    )
+    .expect("node")
+}
+
+fn state(seq: i64, q: [f64; 6]) -> hrc::Ur10eState {
+    hrc::Ur10eState { seq, q_rad: q, ..Default::default() }
+}
+
+fn mocap() -> hrc::MocapFrame {
+    let body = |name: &str, p: [f64; 3]| hrc::RigidBody {
+        name: name.into(),
+        position_m: p,
+        quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+        tracking_valid: true,
+        ..Default::default()
+    };
+    let bodies = vec![body("turtlebot", [-1.05, 0.55, 0.096]), body("operator_hand", [-1.35, 0.9, 0.3])];
+    hrc::MocapFrame { num_bodies: 2, bodies, ..Default::default() }
+}
+
+fn task(id: i64, goal: [f64; 3]) -> hrc::ActiveTask {
+    hrc::ActiveTask {
+        task_id: id,
+        kind: hrc::ActiveTask::KIND_POSITION,
+        frame: "world".into(),
+        goal_m: goal,
+        goal_tolerance_m: 0.01,
+        speed_scale: 1.0,
+        ..Default::default()
+    }
+}
+
+const STOP: i32 = hrc::ControlStatus::FLAG_STATE_STALE
+    | hrc::ControlStatus::FLAG_MOCAP_STALE
+    | hrc::ControlStatus::FLAG_NONFINITE_INPUT;
+
+#[test]
+fn tracks_a_goal_when_inputs_are_fresh() {
+    let mut n = node();
+    n.on_task(&task(7, [-0.6, -0.4, 0.1])).expect("valid task");
+    n.on_state(&state(1, HOME), 0);
+    n.on_mocap(&mocap(), 0);
+    let (cmd, status) = n.tick(MS);
+    assert_eq!(status.flags & STOP, 0, "flags {:#x}", status.flags);
+    assert_eq!(status.qp_status, hrc::ControlStatus::QP_SOLVED);
+    assert_eq!(cmd.reason, hrc::JointVelocityCommand::REASON_TRACKING);
+    assert!(cmd.qd_radps.iter().any(|v| v.abs() > 1e-3), "moves towards the goal: {:?}", cmd.qd_radps);
+    assert_eq!(cmd.task_id, 7);
+    assert_eq!(cmd.state_seq, 1);
+    assert_eq!(cmd.valid_until_utime, MS + 10 * MS);
+    assert!(status.num_constraints as usize == status.constraints.len() && status.num_constraints > 20);
+    assert!(status.task_error_m > 0.1);
+}
+
+#[test]
+fn stale_state_and_stale_mocap_command_zero() {
+    let mut n = node();
+    n.on_task(&task(1, [-0.6, -0.4, 0.1])).expect("valid");
+    // Nothing received yet.
+    let (cmd, status) = n.tick(0);
+    assert_ne!(status.flags & hrc::ControlStatus::FLAG_STATE_STALE, 0);
+    assert_eq!(cmd.qd_radps, [0.0; 6]);
+    // State but never any mocap of the configured bodies.
+    n.on_state(&state(1, HOME), 0);
+    let (cmd, status) = n.tick(MS);
+    assert_ne!(status.flags & hrc::ControlStatus::FLAG_MOCAP_STALE, 0);
+    assert_eq!(cmd.qd_radps, [0.0; 6]);
+    assert_eq!(cmd.reason, hrc::JointVelocityCommand::REASON_WATCHDOG_ZERO);
+    // Fresh: moves. 6 ms later (3 periods): still fresh. 6.001 ms: stale.
+    n.on_mocap(&mocap(), MS);
+    assert_eq!(n.tick(2 * MS).1.flags & STOP, 0);
+    assert_eq!(n.tick(6 * MS).1.flags & STOP, 0);
+    let (cmd, status) = n.tick(6 * MS + 1);
+    assert_ne!(status.flags & hrc::ControlStatus::FLAG_STATE_STALE, 0);
+    assert_eq!(cmd.qd_radps, [0.0; 6]);
+    // Mocap older than max_age_s = 50 ms.
+    n.on_state(&state(2, HOME), 50 * MS);
+    assert_eq!(n.tick(51 * MS).1.flags & STOP, 0);
+    n.on_state(&state(3, HOME), 52 * MS);
+    let status = n.tick(52 * MS).1;
+    assert_ne!(status.flags & hrc::ControlStatus::FLAG_MOCAP_STALE, 0, "mocap from t = 1 ms is 51 ms old");
+    // A body whose tracking is lost does not refresh its age.
+    let mut lost = mocap();
+    lost.bodies[0].tracking_valid = false;
+    n.on_mocap(&lost, 53 * MS);
+    n.on_state(&state(4, HOME), 53 * MS);
+    assert_ne!(n.tick(53 * MS).1.flags & hrc::ControlStatus::FLAG_MOCAP_STALE, 0);
+}
+
+#[test]
+fn nan_anywhere_commands_zero() {
+    let mut n = node();
+    n.on_task(&task(1, [-0.6, -0.4, 0.1])).expect("valid");
+    n.on_mocap(&mocap(), 0);
+    let mut q = HOME;
+    q[3] = f64::NAN;
+    n.on_state(&state(1, q), 0);
+    let (cmd, status) = n.tick(MS);
+    assert_ne!(status.flags & hrc::ControlStatus::FLAG_NONFINITE_INPUT, 0);
+    assert_eq!(cmd.qd_radps, [0.0; 6]);
+    assert_eq!(cmd.reason, hrc::JointVelocityCommand::REASON_INVALID_INPUT_ZERO);
+    let mut qd = state(2, HOME);
+    qd.qd_radps[0] = f64::INFINITY;
+    n.on_state(&qd, MS);
+    assert_eq!(n.tick(MS).0.qd_radps, [0.0; 6]);
+    // A NaN obstacle pose is ignored (the body then goes stale), never used.
+    n.on_state(&state(3, HOME), 2 * MS);
+    let mut bad = mocap();
+    bad.bodies[0].position_m[1] = f64::NAN;
+    n.on_mocap(&bad, 2 * MS);
+    let (_, status) = n.tick(2 * MS);
+    assert_eq!(status.flags & STOP, 0, "the last good pose is 2 ms old");
+    assert!(status.min_clearance_m.is_finite());
+}
+
+#[test]
+fn bad_tasks_are_rejected_and_the_previous_task_stays() {
+    let mut n = node();
+    n.on_task(&task(1, [-0.6, -0.4, 0.1])).expect("valid");
+    let mut cases: Vec<(hrc::ActiveTask, &str)> = Vec::new();
+    cases.push((task(2, [-3.0, 0.0, 0.3]), "outside the workspace"));
+    cases.push((task(3, [-0.6, -0.4, f64::NAN]), "not a finite position"));
+    let mut t = task(4, [-0.6, -0.4, 0.1]);
+    t.d_min_m = -0.1;
+    cases.push((t, "negative"));
+    for s in [0.0, -0.5, 1.5, f64::NAN] {
+        let mut t = task(5, [-0.6, -0.4, 0.1]);
+        t.speed_scale = s;
+        cases.push((t, "speed scale"));
+    }
+    let mut t = task(6, [-0.6, -0.4, 0.1]);
+    t.frame = "tool0".into();
+    cases.push((t, "unknown frame"));
+    let mut t = task(7, [-0.6, -0.4, 0.1]);
+    t.num_limits = 1;
+    t.limits = vec![hrc::LimitSetting {
+        name: "clearance:turtlebot".into(),
+        relaxable: true,
+        relaxed: true,
+        nominal: 0.2,
+        value: 0.01,
+    }];
+    cases.push((t, "may not go below"));
+    let mut t = task(8, [-0.6, -0.4, 0.1]);
+    t.num_limits = 1;
+    t.limits = vec![hrc::LimitSetting {
+        name: "separation:operator_hand".into(),
+        relaxable: false,
+        relaxed: true,
+        nominal: 0.25,
+        value: 0.1,
+    }];
+    cases.push((t, "non-relaxable"));
+    let mut t = task(9, [-0.6, -0.4, 0.1]);
+    t.kind = 42;
+    cases.push((t, "unknown task kind"));
+    for (t, want) in cases {
+        let e = n.on_task(&t).expect_err(want);
+        assert!(e.reason.contains(want), "{}: {}", t.task_id, e.reason);
+        assert_eq!(n.task().task_id, 1, "the previous task stays in force");
+        n.on_state(&state(1, HOME), 0);
+        n.on_mocap(&mocap(), 0);
+        let (cmd, status) = n.tick(MS);
+        assert_ne!(status.flags & hrc::ControlStatus::FLAG_TASK_REJECTED, 0);
+        assert_eq!(status.message, e.reason);
+        assert_eq!(cmd.task_id, 1);
+    }
+    // An accepted relaxation within the floor.
+    let mut t = task(10, [-0.6, -0.4, 0.1]);
+    t.num_limits = 1;
+    t.limits = vec![hrc::LimitSetting {
+        name: "clearance:turtlebot".into(),
+        relaxable: true,
+        relaxed: true,
+        nominal: 0.2,
+        value: 0.08,
+    }];
+    n.on_task(&t).expect("0.08 m is above the 0.05 m floor");
+    assert_eq!(n.task().clearance_m, vec![0.08]);
+    let (_, status) = n.tick(MS);
+    assert_eq!(status.flags & hrc::ControlStatus::FLAG_TASK_REJECTED, 0);
+    assert!(status.message.is_empty());
+}

@@ -1,0 +1,325 @@
+//! The simulated robot: a MuJoCo instance of the cell that plays the real UR10e.
+//!
+//! It is deliberately not the twin's model: link masses and joint damping can be scaled,
+//! commands arrive after a latency, and measurements carry noise, so that the twin's
+//! predictions can be checked against something that behaves differently. Commands go
+//! through the MJCF's velocity actuators, like speedj on the robot; a command that
+//! expires is replaced by zero velocity.
+
+use std::collections::VecDeque;
+use std::path::Path;
+
+use mujoco_rs::prelude::*;
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion};
+
+use crate::TwinError;
+
+/// Joint names of the arm in the MJCF, base to wrist.
+pub const JOINTS: [&str; 6] =
+    ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"];
+
+/// How the plant differs from the ideal model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlantConfig {
+    /// Delay between a command's arrival and its effect, s.
+    pub latency_s: f64,
+    /// Standard deviation of joint position noise, rad.
+    pub noise_q_rad: f64,
+    /// Standard deviation of joint velocity noise, rad/s.
+    pub noise_qd_radps: f64,
+    /// Factor on every link mass and inertia.
+    pub mass_scale: f64,
+    /// Factor on joint damping (friction).
+    pub damping_scale: f64,
+    /// Seed of the noise.
+    pub seed: u64,
+}
+
+impl PlantConfig {
+    /// No latency, noise or mismatch.
+    pub fn ideal() -> Self {
+        PlantConfig {
+            latency_s: 0.0,
+            noise_q_rad: 0.0,
+            noise_qd_radps: 0.0,
+            mass_scale: 1.0,
+            damping_scale: 1.0,
+            seed: 1,
+        }
+    }
+
+    /// Checks ranges; the error names the field.
+    pub fn validate(&self) -> Result<(), TwinError> {
+        let bad = |field: &'static str, value: f64| TwinError::Config { field, value };
+        for (f, v) in
+            [("latency_s", self.latency_s), ("noise_q_rad", self.noise_q_rad), ("noise_qd_radps", self.noise_qd_radps)]
+        {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(bad(f, v));
+            }
+        }
+        if self.latency_s > 1.0 {
+            return Err(bad("latency_s", self.latency_s));
+        }
+        for (f, v) in [("mass_scale", self.mass_scale), ("damping_scale", self.damping_scale)] {
+            if !(v.is_finite() && v > 0.1 && v < 10.0) {
+                return Err(bad(f, v));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What the robot reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantState {
+    /// Simulation time, s.
+    pub time_s: f64,
+    /// Joint positions (measured, with noise), rad.
+    pub q_rad: [f64; 6],
+    /// Joint velocities (measured, with noise), rad/s.
+    pub qd_radps: [f64; 6],
+    /// TCP pose in the base frame: position m, rotation vector rad.
+    pub tcp_pose_base: [f64; 6],
+}
+
+/// The simulated robot and scene.
+pub struct Plant {
+    data: MjData<Box<MjModel>>,
+    qpos_adr: [usize; 6],
+    dof_adr: [usize; 6],
+    actuator: [usize; 6],
+    tcp_site: usize,
+    mocap: Vec<(String, usize)>,
+    robot_body_min: usize,
+    pending: VecDeque<(f64, f64, [f64; 6])>,
+    active: Option<(f64, [f64; 6])>,
+    cfg: PlantConfig,
+    rng: u64,
+}
+
+impl std::fmt::Debug for Plant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Plant").field("time_s", &self.time_s()).field("cfg", &self.cfg).finish()
+    }
+}
+
+impl Plant {
+    /// Loads the scene (`models/mjcf/scene.xml`), applies the mismatch and puts the arm at
+    /// `q0_rad` at rest.
+    pub fn from_scene_file(path: &Path, cfg: PlantConfig, q0_rad: [f64; 6]) -> Result<Plant, TwinError> {
+        cfg.validate()?;
+        crate::check_mujoco()?;
+        let mut model = MjModel::from_xml(path)
+            .map_err(|e| TwinError::Model { source_name: path.display().to_string(), message: e.to_string() })?;
+        let id = |m: &MjModel, kind, name: &str| {
+            m.name_to_id(kind, name)
+                .ok_or_else(|| TwinError::MissingName { kind: format!("{kind:?}"), name: name.to_owned() })
+        };
+        let mut qpos_adr = [0; 6];
+        let mut dof_adr = [0; 6];
+        let mut actuator = [0; 6];
+        for (i, j) in JOINTS.iter().enumerate() {
+            let jid = id(&model, MjtObjBase::mjOBJ_JOINT, j)?;
+            qpos_adr[i] = model.jnt_qposadr()[jid] as usize;
+            dof_adr[i] = model.jnt_dofadr()[jid] as usize;
+            actuator[i] = id(&model, MjtObjBase::mjOBJ_ACTUATOR, &j.replace("_joint", ""))?;
+        }
+        let tcp_site = id(&model, MjtObjBase::mjOBJ_SITE, "tcp")?;
+        let robot_body_min = id(&model, MjtObjBase::mjOBJ_BODY, "shoulder_link")?;
+        // Mismatch: masses and inertias of the arm's bodies, joint damping.
+        let nbody = model.ffi().nbody as usize;
+        let arm_bodies: Vec<usize> = (0..nbody).filter(|&b| is_arm_body(&model, b, robot_body_min)).collect();
+        for &b in &arm_bodies {
+            // The robot's own gravity compensation assumes the nominal masses.
+            model.body_gravcomp_mut()[b] /= cfg.mass_scale;
+            model.body_mass_mut()[b] *= cfg.mass_scale;
+            for v in &mut model.body_inertia_mut()[b] {
+                *v *= cfg.mass_scale;
+            }
+        }
+        for &d in &dof_adr {
+            model.dof_damping_mut()[d] *= cfg.damping_scale;
+        }
+        let mut mocap = Vec::new();
+        for b in 0..nbody {
+            let m = model.body_mocapid()[b];
+            if m >= 0
+                && let Some(name) = model.id_to_name(MjtObjBase::mjOBJ_BODY, b)
+            {
+                mocap.push((name.to_owned(), m as usize));
+            }
+        }
+        let mut data = MjData::new(Box::new(model));
+        if data.model().ffi().nkey > 0 {
+            let _ = data.reset_keyframe(0);
+        }
+        for i in 0..6 {
+            data.qpos_mut()[qpos_adr[i]] = q0_rad[i];
+            data.qvel_mut()[dof_adr[i]] = 0.0;
+        }
+        data.forward();
+        let rng = cfg.seed ^ 0x9e37_79b9_7f4a_7c15;
+        Ok(Plant {
+            data,
+            qpos_adr,
+            dof_adr,
+            actuator,
+            tcp_site,
+            mocap,
+            robot_body_min,
+            pending: VecDeque::new(),
+            active: None,
+            cfg,
+            rng,
+        })
+    }
+
+    /// Simulation time, s.
+    pub fn time_s(&self) -> f64 {
+        self.data.ffi().time
+    }
+
+    /// Time step, s.
+    pub fn timestep_s(&self) -> f64 {
+        self.data.model().ffi().opt.timestep
+    }
+
+    /// A joint-velocity command arriving now; it takes effect after the latency and
+    /// holds for `valid_for_s` (then zero velocity, as the robot's own watchdog does).
+    pub fn command(&mut self, qd_radps: [f64; 6], valid_for_s: f64) {
+        let now = self.time_s();
+        let apply = now + self.cfg.latency_s;
+        let qd = if qd_radps.iter().all(|v| v.is_finite()) { qd_radps } else { [0.0; 6] };
+        self.pending.push_back((apply, apply + valid_for_s.max(0.0), qd));
+    }
+
+    /// One physics step.
+    pub fn step(&mut self) {
+        let now = self.time_s();
+        while let Some(&(apply, until, qd)) = self.pending.front() {
+            if apply > now + 1e-12 {
+                break;
+            }
+            self.active = Some((until, qd));
+            self.pending.pop_front();
+        }
+        let qd = match self.active {
+            Some((until, qd)) if until >= now => qd,
+            _ => [0.0; 6],
+        };
+        for (&a, v) in self.actuator.iter().zip(qd) {
+            self.data.ctrl_mut()[a] = v;
+        }
+        self.data.step();
+    }
+
+    fn gauss(&mut self) -> f64 {
+        // Box–Muller on xorshift64*.
+        let mut u = || {
+            self.rng ^= self.rng >> 12;
+            self.rng ^= self.rng << 25;
+            self.rng ^= self.rng >> 27;
+            ((self.rng.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let (a, b) = (u(), u());
+        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+    }
+
+    /// The true joint positions, rad.
+    pub fn true_q(&self) -> [f64; 6] {
+        std::array::from_fn(|i| self.data.qpos()[self.qpos_adr[i]])
+    }
+
+    /// The true joint velocities, rad/s.
+    pub fn true_qd(&self) -> [f64; 6] {
+        std::array::from_fn(|i| self.data.qvel()[self.dof_adr[i]])
+    }
+
+    /// The true TCP position, world frame, m.
+    pub fn tcp_world(&self) -> [f64; 3] {
+        self.data.site_xpos()[self.tcp_site]
+    }
+
+    /// What the robot reports: state with measurement noise.
+    pub fn measured_state(&mut self) -> PlantState {
+        let mut q = self.true_q();
+        let mut qd = self.true_qd();
+        for i in 0..6 {
+            if self.cfg.noise_q_rad > 0.0 {
+                q[i] += self.cfg.noise_q_rad * self.gauss();
+            }
+            if self.cfg.noise_qd_radps > 0.0 {
+                qd[i] += self.cfg.noise_qd_radps * self.gauss();
+            }
+        }
+        let p = self.tcp_world();
+        let m = self.data.site_xmat()[self.tcp_site];
+        let rot = Rotation3::from_matrix_unchecked(Matrix3::new(m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8]));
+        let rv = UnitQuaternion::from_rotation_matrix(&rot).scaled_axis();
+        PlantState {
+            time_s: self.time_s(),
+            q_rad: q,
+            qd_radps: qd,
+            tcp_pose_base: [p[0], p[1], p[2], rv.x, rv.y, rv.z],
+        }
+    }
+
+    /// Names of the mocap bodies of the scene.
+    pub fn mocap_bodies(&self) -> impl Iterator<Item = &str> {
+        self.mocap.iter().map(|(n, _)| n.as_str())
+    }
+
+    /// Moves a mocap body (position m, quaternion w x y z, world frame).
+    pub fn set_mocap_pose(&mut self, body: &str, pos: [f64; 3], quat_wxyz: [f64; 4]) -> Result<(), TwinError> {
+        let &(_, m) = self
+            .mocap
+            .iter()
+            .find(|(n, _)| n == body)
+            .ok_or_else(|| TwinError::MissingName { kind: "mocap body".into(), name: body.to_owned() })?;
+        if !(pos.iter().chain(quat_wxyz.iter()).all(|v| v.is_finite())) {
+            return Err(TwinError::Config { field: "mocap pose", value: f64::NAN });
+        }
+        self.data.mocap_pos_mut()[m] = pos;
+        self.data.mocap_quat_mut()[m] = quat_wxyz;
+        Ok(())
+    }
+
+    /// A mocap body's pose (position, quaternion w x y z).
+    pub fn mocap_pose(&self, body: &str) -> Option<([f64; 3], [f64; 4])> {
+        let &(_, m) = self.mocap.iter().find(|(n, _)| n == body)?;
+        Some((self.data.mocap_pos()[m], self.data.mocap_quat()[m]))
+    }
+
+    /// Contacts between an arm geom and anything else, as (arm geom, other geom) names.
+    pub fn arm_contacts(&self) -> Vec<(String, String)> {
+        let model = self.data.model();
+        let mut out = Vec::new();
+        for c in self.data.contact() {
+            let [g1, g2] = c.geom;
+            let (b1, b2) = (model.geom_bodyid()[g1 as usize] as usize, model.geom_bodyid()[g2 as usize] as usize);
+            let arm1 = is_arm_body(model, b1, self.robot_body_min);
+            let arm2 = is_arm_body(model, b2, self.robot_body_min);
+            let name = |g: i32| model.id_to_name(MjtObjBase::mjOBJ_GEOM, g as usize).unwrap_or("?").to_owned();
+            if arm1 && !arm2 {
+                out.push((name(g1), name(g2)));
+            } else if arm2 && !arm1 {
+                out.push((name(g2), name(g1)));
+            }
+        }
+        out
+    }
+}
+
+/// Bodies from the shoulder down the arm's subtree.
+fn is_arm_body(model: &MjModel, mut b: usize, shoulder: usize) -> bool {
+    loop {
+        if b == shoulder {
+            return true;
+        }
+        if b == 0 {
+            return false;
+        }
+        b = model.body_parentid()[b] as usize;
+    }
+}

@@ -1,0 +1,175 @@
+//! The simulated robot on the bus: publishes UR10e state every step (500 Hz) and mocap
+//! frames of every mocap body (120 Hz by default), applies joint-velocity commands.
+//!
+//! Pacing: [`Pace::RealTime`] steps on the wall clock and applies the newest command;
+//! [`Pace::Lockstep`] waits (up to a timeout) for the command computed from the state it
+//! just published, so a run goes as fast as the controller allows and every step sees
+//! the controller's answer to the previous one.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use hrc_bus::{Lcm, now_utime};
+use hrc_msgs::{channels, hrc};
+
+use crate::TwinError;
+use crate::plant::Plant;
+
+/// How the simulation keeps time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pace {
+    /// One step per wall-clock step.
+    RealTime,
+    /// One step per command answered (faster than real time where the controller is).
+    Lockstep,
+}
+
+/// Settings of the simulated robot node.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimNodeConfig {
+    /// Pacing.
+    pub pace: Pace,
+    /// Mocap frame rate, Hz.
+    pub mocap_hz: f64,
+    /// Stop after this much simulated time, s (`None`: until stopped).
+    pub duration_s: Option<f64>,
+    /// Lockstep: how long to wait for a command before stepping with the last one.
+    pub command_timeout: Duration,
+}
+
+/// Counters of a run.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SimStats {
+    /// Steps simulated.
+    pub steps: u64,
+    /// Mocap frames published.
+    pub mocap_frames: u64,
+    /// Commands applied.
+    pub commands: u64,
+    /// Commands dropped because they had expired on arrival.
+    pub expired_commands: u64,
+    /// Lockstep waits that timed out.
+    pub command_timeouts: u64,
+    /// Simulated time, s.
+    pub sim_time_s: f64,
+    /// Wall time, s.
+    pub wall_time_s: f64,
+}
+
+/// Runs the plant on the bus. `on_step` runs after every physics step (scripted scene
+/// changes: moving the TurtleBot, the operator's hand).
+pub fn run_sim(
+    lcm: &Lcm,
+    plant: &mut Plant,
+    cfg: &SimNodeConfig,
+    stop: &AtomicBool,
+    mut on_step: impl FnMut(&mut Plant),
+) -> Result<SimStats, TwinError> {
+    let bus = |e: hrc_bus::BusError| TwinError::Bus(e.to_string());
+    let commands = lcm.subscribe::<hrc::JointVelocityCommand>(channels::JOINT_VELOCITY_COMMAND, 64).map_err(bus)?;
+    let dt = plant.timestep_s();
+    let mocap_period = 1.0 / cfg.mocap_hz;
+    let mut stats = SimStats::default();
+    let mut state = hrc::Ur10eState {
+        robot_mode: hrc::Ur10eState::ROBOT_MODE_RUNNING,
+        safety_mode: hrc::Ur10eState::SAFETY_MODE_NORMAL,
+        runtime_state: hrc::Ur10eState::RUNTIME_PLAYING,
+        source: hrc::Ur10eState::SOURCE_SIMULATED,
+        ..Default::default()
+    };
+    let names: Vec<String> = plant.mocap_bodies().map(str::to_owned).collect();
+    let mut frame = hrc::MocapFrame {
+        source: hrc::MocapFrame::SOURCE_SIMULATED,
+        num_bodies: names.len() as i16,
+        bodies: names
+            .iter()
+            .enumerate()
+            .map(|(i, n)| hrc::RigidBody {
+                id: i as i32 + 1,
+                name: n.clone(),
+                tracking_valid: true,
+                ..Default::default()
+            })
+            .collect(),
+        ..Default::default()
+    };
+    let start = Instant::now();
+    let mut next_mocap = 0.0;
+    let mut seq = 0i64;
+    let apply = |c: &hrc::JointVelocityCommand, plant: &mut Plant, stats: &mut SimStats| {
+        let now = now_utime();
+        if c.valid_until_utime < now {
+            stats.expired_commands += 1;
+            return;
+        }
+        plant.command(c.qd_radps, (c.valid_until_utime - c.utime).max(0) as f64 * 1e-6);
+        stats.commands += 1;
+    };
+    while !stop.load(Ordering::Relaxed) && cfg.duration_s.is_none_or(|d| plant.time_s() < d) {
+        // Publish what the robot measures now.
+        let s = plant.measured_state();
+        seq += 1;
+        state.utime = now_utime();
+        state.seq = seq;
+        state.q_rad = s.q_rad;
+        state.qd_radps = s.qd_radps;
+        state.tcp_pose_base = s.tcp_pose_base;
+        state.controller_time_s = s.time_s;
+        lcm.publish(channels::UR10E_STATE, &state).map_err(bus)?;
+        if plant.time_s() + 1e-9 >= next_mocap {
+            frame.utime = state.utime;
+            frame.seq += 1;
+            frame.frame_number = frame.seq;
+            for (b, n) in frame.bodies.iter_mut().zip(&names) {
+                if let Some((p, q)) = plant.mocap_pose(n) {
+                    b.position_m = p;
+                    b.quaternion_wxyz = q;
+                }
+            }
+            lcm.publish(channels::MOCAP, &frame).map_err(bus)?;
+            stats.mocap_frames += 1;
+            next_mocap += mocap_period;
+        }
+        // Commands.
+        match cfg.pace {
+            Pace::Lockstep => {
+                let deadline = Instant::now() + cfg.command_timeout;
+                let mut answered = false;
+                while !answered && Instant::now() < deadline && !stop.load(Ordering::Relaxed) {
+                    let left = deadline.saturating_duration_since(Instant::now());
+                    if let Some(Ok(c)) = commands.recv_timeout(left.min(Duration::from_millis(5))).map_err(bus)? {
+                        answered = c.msg.state_seq >= seq;
+                        apply(&c.msg, plant, &mut stats);
+                    }
+                }
+                if !answered {
+                    stats.command_timeouts += 1;
+                }
+            }
+            Pace::RealTime => {
+                while let Some(c) = commands.try_recv() {
+                    if let Ok(c) = c {
+                        apply(&c.msg, plant, &mut stats);
+                    }
+                }
+            }
+        }
+        plant.step();
+        on_step(plant);
+        stats.steps += 1;
+        if cfg.pace == Pace::RealTime {
+            let target = start + Duration::from_secs_f64(stats.steps as f64 * dt);
+            loop {
+                let now = Instant::now();
+                if now >= target {
+                    break;
+                }
+                // Dispatch while waiting so commands are not delayed by the sleep.
+                lcm.handle_timeout((target - now).min(Duration::from_millis(1))).map_err(bus)?;
+            }
+        }
+    }
+    stats.sim_time_s = plant.time_s();
+    stats.wall_time_s = start.elapsed().as_secs_f64();
+    Ok(stats)
+}
