@@ -3,6 +3,7 @@
 
 mod buscheck;
 mod logs;
+mod nodes;
 mod spy;
 
 use clap::{Parser, Subcommand};
@@ -34,6 +35,12 @@ enum Command {
     /// Measure the bus: publish a 500 Hz state stream and 120 Hz mocap, receive them on a
     /// second LCM instance, report latency (median, p99) and losses by sequence number.
     BusCheck(buscheck::BusCheckArgs),
+    /// Run the live controller: one CBF-QP per UR10e state (500 Hz), commands and status
+    /// on the bus, zero velocity on stale or invalid input.
+    Controller(nodes::ControllerArgs),
+    /// Run the simulated UR10e (a MuJoCo plant with optional latency, noise and model
+    /// mismatch): state at 500 Hz, mocap at 120 Hz, applies joint-velocity commands.
+    Sim(nodes::SimArgs),
 }
 
 fn main() {
@@ -42,6 +49,8 @@ fn main() {
         Command::Spy(args) => spy::run(cli.lcm_url.as_deref(), &args),
         Command::Log(cmd) => logs::run(cli.lcm_url.as_deref(), &cmd),
         Command::BusCheck(args) => buscheck::run(cli.lcm_url.as_deref(), &args),
+        Command::Controller(args) => nodes::run_controller(cli.lcm_url.as_deref(), &args),
+        Command::Sim(args) => nodes::run_sim_node(cli.lcm_url.as_deref(), &args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -33,3 +33,104 @@ pub fn mocap_frame() -> hrc::MocapFrame {
         .collect::<Vec<_>>();
     hrc::MocapFrame { num_bodies: bodies.len() as i16, bodies, ..Default::default() }
 }
+
+/// A controller scenario: the cell's configuration, the TurtleBot standing between the
+/// home pose and the goal, and the arm's joint positions along the way (from an ideal
+/// closed-loop run), so that benchmarks see the rows a real approach produces.
+pub mod scenario {
+    use hrc_cbf::{ActiveSetSolver, CbfController, Obstacle, ObstacleKind, Relaxation, Shape, TaskSpec};
+    use hrc_control::{CellConfig, HOME_Q_RAD, ur10e_model};
+    use hrc_msgs::hrc;
+    use nalgebra::{Point3, UnitQuaternion, Vector3, Vector6};
+
+    /// The TCP goal, world frame.
+    pub const GOAL: [f64; 3] = [-0.60, -0.40, 0.10];
+    /// Where the TurtleBot stands.
+    pub const TURTLEBOT: [f64; 3] = [-0.55, -0.20, 0.096];
+
+    /// Obstacles as the controller sees them (operator first).
+    pub fn obstacles(cfg: &CellConfig) -> Vec<Obstacle> {
+        vec![
+            Obstacle {
+                id: 0,
+                kind: ObstacleKind::Operator,
+                shape: Shape::Sphere { center: Point3::new(-1.35, 0.9, 0.3), radius_m: cfg.operator.radius_m },
+                velocity_mps: Vector3::zeros(),
+                clearance_m: cfg.operator.separation_m,
+                relaxable: false,
+            },
+            Obstacle {
+                id: 1,
+                kind: ObstacleKind::Object,
+                shape: Shape::Cylinder {
+                    center: Point3::from(TURTLEBOT),
+                    rotation: UnitQuaternion::identity(),
+                    radius_m: 0.1,
+                    half_height_m: 0.096,
+                },
+                velocity_mps: Vector3::new(0.0, 0.05, 0.0),
+                clearance_m: 0.2,
+                relaxable: true,
+            },
+        ]
+    }
+
+    /// Joint positions along `n` ticks of an ideal closed-loop run towards [`GOAL`].
+    pub fn trajectory(n: usize) -> Vec<Vector6<f64>> {
+        let cfg = CellConfig::default_cell().expect("shipped configuration");
+        let mut ctl = CbfController::new(ur10e_model().expect("urdf"), cfg.cbf_params(), 4).expect("params");
+        let mut solver = ActiveSetSolver::new(32, 256);
+        let obstacles = obstacles(&cfg);
+        let task = TaskSpec { goal_world_m: Some(Point3::from(GOAL)), speed_scale: 1.0 };
+        let mut q = Vector6::from_row_slice(&HOME_Q_RAD);
+        (0..n)
+            .map(|_| {
+                let out = ctl.step(&q, &task, &obstacles, Relaxation::Off, &mut solver);
+                q += out.qd_radps * cfg.cbf.dt_s;
+                q
+            })
+            .collect()
+    }
+
+    /// States of the trajectory as the robot would publish them.
+    pub fn states(n: usize) -> Vec<hrc::Ur10eState> {
+        trajectory(n)
+            .iter()
+            .enumerate()
+            .map(|(i, q)| hrc::Ur10eState {
+                seq: i as i64 + 1,
+                q_rad: std::array::from_fn(|j| q[j]),
+                ..Default::default()
+            })
+            .collect()
+    }
+
+    /// A mocap frame with the TurtleBot and the operator's hand.
+    pub fn mocap() -> hrc::MocapFrame {
+        let body = |name: &str, p: [f64; 3]| hrc::RigidBody {
+            name: name.into(),
+            position_m: p,
+            quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+            tracking_valid: true,
+            ..Default::default()
+        };
+        hrc::MocapFrame {
+            num_bodies: 2,
+            bodies: vec![body("turtlebot", TURTLEBOT), body("operator_hand", [-1.35, 0.9, 0.3])],
+            ..Default::default()
+        }
+    }
+
+    /// The task message of the scenario.
+    pub fn task() -> hrc::ActiveTask {
+        hrc::ActiveTask {
+            task_id: 1,
+            kind: hrc::ActiveTask::KIND_POSITION,
+            frame: "world".into(),
+            goal_m: GOAL,
+            goal_tolerance_m: 0.01,
+            speed_scale: 1.0,
+            ..Default::default()
+        }
+    }
+}

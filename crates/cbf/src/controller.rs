@@ -7,7 +7,7 @@
 //! | --- | --- | --- |
 //! | position task | `−ρ_p ‖x − x_goal‖²` | `∇h J u + δ ≥ −γ_p h` |
 //! | joint limit i | `ρ_l (q⁺−q)(q−q⁻)/(q⁺−q⁻)` | `h'(q_i) u_i ≥ −γ_l h` (hard) |
-//! | obstacle o, capsule c | `ρ_s ((d + R)² − (D + R)²)` | `∇h J u + η_o ≥ −γ_s h − ∂h/∂t` |
+//! | obstacle o, capsule c (closest axis point, and axis ends within 2 cm of it) | `ρ_s ((d + R)² − (D + R)²)` | `∇h J u + η_o ≥ −γ_s h − ∂h/∂t` |
 //! | operator, capsule c | same, D = separation | hard, never relaxed |
 //! | plane k, capsule c | `n·p − r − offset` | `n J u ≥ −γ_w h` (hard) |
 //! | box | — | `max(−s q̇max, u⁻ − a Δt) ≤ u ≤ min(s q̇max, u⁻ + a Δt)` |
@@ -120,6 +120,38 @@ impl CbfParams {
             }
         }
         Ok(())
+    }
+}
+
+/// The scalar gains of [`CbfParams`], copied for use while rows are pushed.
+#[derive(Debug, Clone, Copy)]
+struct ScalarParams {
+    rho_task: f64,
+    rho_joint: f64,
+    rho_obstacle: f64,
+    gamma_task: f64,
+    gamma_joint: f64,
+    gamma_obstacle: f64,
+    gamma_workspace: f64,
+    slack_weight: f64,
+    dt_s: f64,
+    accel_max_radps2: f64,
+}
+
+impl ScalarParams {
+    fn of(p: &CbfParams) -> Self {
+        ScalarParams {
+            rho_task: p.rho_task,
+            rho_joint: p.rho_joint,
+            rho_obstacle: p.rho_obstacle,
+            gamma_task: p.gamma_task,
+            gamma_joint: p.gamma_joint,
+            gamma_obstacle: p.gamma_obstacle,
+            gamma_workspace: p.gamma_workspace,
+            slack_weight: p.slack_weight,
+            dt_s: p.dt_s,
+            accel_max_radps2: p.accel_max_radps2,
+        }
     }
 }
 
@@ -284,7 +316,7 @@ impl CbfController {
         params.validate().map_err(BuildError::Param)?;
         let ncaps = model.capsules.len();
         let max_n = DOF + 1 + max_obstacles;
-        let max_m = 1 + DOF + ncaps * (max_obstacles + params.planes.len()) + 4 * DOF;
+        let max_m = 1 + DOF + ncaps * (3 * max_obstacles + params.planes.len()) + 4 * DOF;
         let kin = KinematicsData::new(&model);
         Ok(CbfController {
             kin,
@@ -367,7 +399,8 @@ impl CbfController {
             return false;
         }
         self.model.forward(q_rad, &mut self.kin);
-        let p = self.params.clone();
+        // Scalars only: cloning the parameters would allocate (their planes) every tick.
+        let p = ScalarParams::of(&self.params);
 
         // Variables: u, then δ, then one η per relaxable obstacle.
         let has_task = task.goal_world_m.is_some();
@@ -423,28 +456,44 @@ impl CbfController {
             };
             for c in 0..self.model.capsules.len() {
                 let cap = self.kin.capsules_world[c];
-                let prox = segment_proximity(&cap.a, &cap.b, &o.shape);
-                let d = prox.distance_m - cap.radius_m;
-                let r_ref = cap.radius_m + sphere_r;
-                let h = p.rho_obstacle * ((d + r_ref).powi(2) - (o.clearance_m + r_ref).powi(2));
-                let scale = 2.0 * p.rho_obstacle * (d + r_ref);
                 let frame = self.model.capsules[c].frame;
-                self.model.point_jacobian(&self.kin, frame, &prox.point, &mut self.jac);
-                let gj = (prox.normal.transpose() * self.jac) * scale;
-                let dh_dt = -scale * prox.normal.dot(&o.velocity_mps);
-                row.fill(0.0);
-                row[..DOF].copy_from_slice(gj.as_slice());
-                let slack = self.eta_var[k];
-                if let Some(v) = slack {
-                    row[v] = 1.0;
-                }
+                let prox = segment_proximity(&cap.a, &cap.b, &o.shape);
                 let kind = if o.kind == ObstacleKind::Operator { RowKind::Operator } else { RowKind::Obstacle };
-                ok &= self.push(row, -p.gamma_obstacle * h - dh_dt, kind, c as i16, o.id, h, slack, d);
+                let slack = self.eta_var[k];
+                // The closest point of the capsule's axis, and also each end of the axis
+                // that is nearly as close: when the axis is (nearly) parallel to a face the
+                // closest point is not unique, and a rotation can bring either end closer
+                // while the chosen point stays put.
+                let mut points = [(prox.point, prox.distance_m, prox.normal); 3];
+                let mut count = 1;
+                for end in [cap.a, cap.b] {
+                    let (d_end, n_end) = o.shape.point_distance(&end);
+                    if d_end < prox.distance_m + 0.02 && (end - prox.point).norm() > 1e-6 {
+                        points[count] = (end, d_end, n_end);
+                        count += 1;
+                    }
+                }
+                for &(point, axis_distance, normal) in &points[..count] {
+                    let d = axis_distance - cap.radius_m;
+                    let r_ref = cap.radius_m + sphere_r;
+                    let h = p.rho_obstacle * ((d + r_ref).powi(2) - (o.clearance_m + r_ref).powi(2));
+                    let scale = 2.0 * p.rho_obstacle * (d + r_ref);
+                    self.model.point_jacobian(&self.kin, frame, &point, &mut self.jac);
+                    let gj = (normal.transpose() * self.jac) * scale;
+                    let dh_dt = -scale * normal.dot(&o.velocity_mps);
+                    row.fill(0.0);
+                    row[..DOF].copy_from_slice(gj.as_slice());
+                    if let Some(v) = slack {
+                        row[v] = 1.0;
+                    }
+                    ok &= self.push(row, -p.gamma_obstacle * h - dh_dt, kind, c as i16, o.id, h, slack, d);
+                }
             }
         }
 
         // Workspace planes, every capsule that joint 2 or later moves.
-        for (k, plane) in p.planes.iter().enumerate() {
+        for k in 0..self.params.planes.len() {
+            let plane = self.params.planes[k];
             for c in 0..self.model.capsules.len() {
                 let frame = self.model.capsules[c].frame;
                 if frame < self.model.joint_frame[1] {

@@ -100,31 +100,43 @@ impl Shape {
                 let normal = if n > 1e-12 { d / n } else { Vector3::z() };
                 (n - radius_m, normal)
             }
-            Shape::Box { center, rotation, half_extents_m } => {
-                let local = rotation.inverse_transform_vector(&(p - center));
+            Shape::Box { center, rotation, .. } | Shape::Cylinder { center, rotation, .. } => {
+                let (d, n) = self.local_distance(&rotation.inverse_transform_vector(&(p - center)));
+                (d, rotation.transform_vector(&n))
+            }
+        }
+    }
+
+    /// Signed distance and normal of a point given in the shape's own frame (box and
+    /// cylinder; a sphere's frame is its centre, unrotated).
+    fn local_distance(&self, local: &Vector3<f64>) -> (f64, Vector3<f64>) {
+        match self {
+            Shape::Sphere { radius_m, .. } => {
+                let n = local.norm();
+                (n - radius_m, if n > 1e-12 { local / n } else { Vector3::z() })
+            }
+            Shape::Box { half_extents_m, .. } => {
                 let q = local.abs() - half_extents_m;
                 let outside = q.map(|v| v.max(0.0));
                 let out_n = outside.norm();
                 if out_n > 0.0 {
                     let dir = Vector3::from_fn(|i, _| outside[i] * local[i].signum());
-                    (out_n, rotation.transform_vector(&(dir / out_n)))
+                    (out_n, dir / out_n)
                 } else {
                     // Inside: distance to the nearest face.
                     let (i, _) = q.argmax();
                     let mut dir = Vector3::zeros();
                     dir[i] = if local[i] >= 0.0 { 1.0 } else { -1.0 };
-                    (q[i], rotation.transform_vector(&dir))
+                    (q[i], dir)
                 }
             }
-            Shape::Cylinder { center, rotation, radius_m, half_height_m } => {
-                let local = rotation.inverse_transform_vector(&(p - center));
-                let radial = Vector3::new(local.x, local.y, 0.0);
-                let r = radial.norm();
-                let radial_dir = if r > 1e-12 { radial / r } else { Vector3::x() };
+            Shape::Cylinder { radius_m, half_height_m, .. } => {
+                let r = (local.x * local.x + local.y * local.y).sqrt();
+                let radial_dir = if r > 1e-12 { Vector3::new(local.x / r, local.y / r, 0.0) } else { Vector3::x() };
                 let dr = r - radius_m;
                 let dz = local.z.abs() - half_height_m;
                 let zdir = Vector3::new(0.0, 0.0, local.z.signum());
-                let (d, dir) = if dr > 0.0 && dz > 0.0 {
+                if dr > 0.0 && dz > 0.0 {
                     let v = radial_dir * dr + zdir * dz;
                     let n = v.norm();
                     (n, v / n)
@@ -132,30 +144,36 @@ impl Shape {
                     (dr, radial_dir)
                 } else {
                     (dz, zdir)
-                };
-                (d, rotation.transform_vector(&dir))
+                }
             }
         }
     }
 }
 
 /// Iterations of the golden-section search along the segment (the distance to a convex
-/// shape is convex along a line, so the search converges to the closest point).
-const SEARCH_ITERATIONS: usize = 40;
+/// shape is convex along a line, so the search converges to the closest point); 30
+/// iterations narrow it to 6e-7 of the segment's length.
+const SEARCH_ITERATIONS: usize = 30;
 
 /// Closest approach between the segment `a`–`b` and `shape`.
 pub fn segment_proximity(a: &Point3<f64>, b: &Point3<f64>, shape: &Shape) -> Proximity {
-    let at = |t: f64| a + (b - a) * t;
-    if let Shape::Sphere { center, .. } = shape {
-        // Closed form: the closest point of the segment to the centre.
-        let ab = b - a;
-        let len2 = ab.norm_squared();
-        let t = if len2 > 0.0 { ((center - a).dot(&ab) / len2).clamp(0.0, 1.0) } else { 0.0 };
-        let p = at(t);
-        let (d, n) = shape.point_distance(&p);
-        return Proximity { distance_m: d, point: p, normal: n };
-    }
-    let f = |t: f64| shape.point_distance(&at(t)).0;
+    let (center, rotation) = match shape {
+        Shape::Sphere { center, .. } => {
+            // Closed form: the closest point of the segment to the centre.
+            let ab = b - a;
+            let len2 = ab.norm_squared();
+            let t = if len2 > 0.0 { ((center - a).dot(&ab) / len2).clamp(0.0, 1.0) } else { 0.0 };
+            let p = a + ab * t;
+            let (d, n) = shape.point_distance(&p);
+            return Proximity { distance_m: d, point: p, normal: n };
+        }
+        Shape::Box { center, rotation, .. } | Shape::Cylinder { center, rotation, .. } => (center, rotation),
+    };
+    // Search in the shape's frame: the segment is transformed once.
+    let la = rotation.inverse_transform_vector(&(a - center));
+    let lb = rotation.inverse_transform_vector(&(b - center));
+    let lab = lb - la;
+    let f = |t: f64| shape.local_distance(&(la + lab * t)).0;
     let (mut lo, mut hi) = (0.0f64, 1.0f64);
     const INV_PHI: f64 = 0.618_033_988_749_894_9;
     let mut x1 = hi - INV_PHI * (hi - lo);
@@ -185,9 +203,8 @@ pub fn segment_proximity(a: &Point3<f64>, b: &Point3<f64>, shape: &Shape) -> Pro
             best_d = d;
         }
     }
-    let p = at(best);
-    let (d, n) = shape.point_distance(&p);
-    Proximity { distance_m: d, point: p, normal: n }
+    let (d, n_local) = shape.local_distance(&(la + lab * best));
+    Proximity { distance_m: d, point: a + (b - a) * best, normal: rotation.transform_vector(&n_local) }
 }
 
 #[cfg(test)]

@@ -67,8 +67,7 @@ impl From<BusError> for Error {
 }
 
 /// The home configuration of the cell (tool above the pick area, pointing down), rad.
-pub const HOME_Q_RAD: [f64; 6] =
-    [0.0, -1.9, 1.9, -std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2, 0.0];
+pub const HOME_Q_RAD: [f64; 6] = [0.0, -1.9, 1.9, -std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2, 0.0];
 
 /// The shipped UR10e description.
 pub const UR10E_URDF: &str = include_str!("../../../models/urdf/ur10e.urdf");

@@ -218,7 +218,8 @@ impl ControllerNode {
             hrc::ControlStatus::SOLVER_ACTIVE_SET
         };
         let ncaps = ctl.model().capsules.len();
-        let rows = 1 + 6 + ncaps * (cfg.obstacles.len() + 1 + cfg.workspace.planes.len());
+        // Up to three rows per capsule and obstacle (closest point and both axis ends).
+        let rows = 1 + 6 + ncaps * (3 * (cfg.obstacles.len() + 1) + cfg.workspace.planes.len());
         let status =
             hrc::ControlStatus { solver: solver_code, constraints: Vec::with_capacity(rows + 6), ..Default::default() };
         Ok(ControllerNode {

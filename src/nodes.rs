@@ -1,0 +1,152 @@
+//! `hrc controller` and `hrc sim`: the control layer's two nodes, each on its own.
+
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use anyhow::{Context, bail};
+use hrc_bus::Lcm;
+use hrc_cbf::{ActiveSetSolver, ClarabelSolver, QpSolver};
+use hrc_control::{CellConfig, ControllerNode, HOME_Q_RAD, ur10e_model};
+use hrc_twin::sim_node::{Pace, SimNodeConfig, run_sim};
+use hrc_twin::{Plant, PlantConfig};
+
+/// Which QP solver the live controller uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SolverChoice {
+    /// The dense active-set solver (a few microseconds).
+    ActiveSet,
+    /// Clarabel, the interior-point reference (about 100 µs).
+    Clarabel,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct ControllerArgs {
+    /// Cell configuration (TOML); default: the embedded config/cell.toml.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// QP solver.
+    #[arg(long, value_enum, default_value_t = SolverChoice::ActiveSet)]
+    solver: SolverChoice,
+}
+
+/// Loads the cell configuration from a file or the embedded default.
+pub fn load_config(path: Option<&PathBuf>) -> anyhow::Result<CellConfig> {
+    Ok(match path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            CellConfig::from_toml(&text, &p.display().to_string())?
+        }
+        None => CellConfig::default_cell()?,
+    })
+}
+
+/// A boxed solver of the chosen kind, sized for the cell.
+pub fn solver(choice: SolverChoice) -> Box<dyn QpSolver + Send> {
+    match choice {
+        SolverChoice::ActiveSet => Box::new(ActiveSetSolver::new(32, 256)),
+        SolverChoice::Clarabel => Box::new(ClarabelSolver::new()),
+    }
+}
+
+pub fn run_controller(lcm_url: Option<&str>, args: &ControllerArgs) -> anyhow::Result<()> {
+    let cfg = load_config(args.config.as_ref())?;
+    let mut node = ControllerNode::new(cfg, ur10e_model()?, solver(args.solver))?;
+    let lcm = Lcm::new(lcm_url)?;
+    eprintln!(
+        "controller: {:?} solver, {} Hz, waiting for {} (Ctrl-C stops)",
+        args.solver,
+        (1.0 / node.config().cbf.dt_s).round(),
+        hrc_msgs::channels::UR10E_STATE
+    );
+    let stop = AtomicBool::new(false);
+    let stats = hrc_control::run(&lcm, &mut node, &stop)?;
+    eprintln!("controller stopped: {stats:?}");
+    Ok(())
+}
+
+#[derive(Debug, clap::Args)]
+pub struct SimArgs {
+    /// Scene (MJCF); default: models/mjcf/scene.xml of this source tree.
+    #[arg(long, value_name = "FILE")]
+    scene: Option<PathBuf>,
+    /// Step on the wall clock, or in lockstep with the controller (faster than real time).
+    #[arg(long, value_enum, default_value_t = PaceArg::Realtime)]
+    pace: PaceArg,
+    /// Stop after this many simulated seconds (default: run until stopped).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Command latency, ms.
+    #[arg(long, default_value_t = 0.0)]
+    latency_ms: f64,
+    /// Joint position noise (standard deviation), rad.
+    #[arg(long, default_value_t = 0.0)]
+    noise_q: f64,
+    /// Joint velocity noise (standard deviation), rad/s.
+    #[arg(long, default_value_t = 0.0)]
+    noise_qd: f64,
+    /// Factor on link masses (model mismatch).
+    #[arg(long, default_value_t = 1.0)]
+    mass_scale: f64,
+    /// Factor on joint damping (model mismatch).
+    #[arg(long, default_value_t = 1.0)]
+    damping_scale: f64,
+    /// Noise seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Mocap rate, Hz.
+    #[arg(long, default_value_t = 120.0)]
+    mocap_hz: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PaceArg {
+    /// One step per 2 ms of wall time.
+    Realtime,
+    /// One step per controller answer.
+    Lockstep,
+}
+
+/// The scene shipped in this source tree.
+pub fn default_scene() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/mjcf/scene.xml")
+}
+
+pub fn run_sim_node(lcm_url: Option<&str>, args: &SimArgs) -> anyhow::Result<()> {
+    if !(args.mocap_hz.is_finite() && args.mocap_hz > 0.0 && args.mocap_hz <= 1000.0) {
+        bail!("--mocap-hz must be in (0, 1000], got {}", args.mocap_hz);
+    }
+    if args.duration.is_some_and(|d| !(d.is_finite() && d > 0.0)) {
+        bail!("--duration must be a positive number of seconds");
+    }
+    let scene = args.scene.clone().unwrap_or_else(default_scene);
+    let cfg = PlantConfig {
+        latency_s: args.latency_ms * 1e-3,
+        noise_q_rad: args.noise_q,
+        noise_qd_radps: args.noise_qd,
+        mass_scale: args.mass_scale,
+        damping_scale: args.damping_scale,
+        seed: args.seed,
+    };
+    let mut plant = Plant::from_scene_file(&scene, cfg, HOME_Q_RAD)?;
+    let lcm = Lcm::new(lcm_url)?;
+    let node_cfg = SimNodeConfig {
+        pace: match args.pace {
+            PaceArg::Realtime => Pace::RealTime,
+            PaceArg::Lockstep => Pace::Lockstep,
+        },
+        mocap_hz: args.mocap_hz,
+        duration_s: args.duration,
+        command_timeout: Duration::from_millis(50),
+    };
+    eprintln!(
+        "simulated UR10e: {} ({:?}), publishing state at 500 Hz, mocap at {} Hz",
+        scene.display(),
+        args.pace,
+        args.mocap_hz
+    );
+    let stop = AtomicBool::new(false);
+    let stats = run_sim(&lcm, &mut plant, &node_cfg, &stop, |_| {})?;
+    eprintln!("simulation ended: {stats:?}");
+    Ok(())
+}
