@@ -4,6 +4,7 @@
 mod buscheck;
 mod logs;
 mod nodes;
+mod reach;
 mod spy;
 
 use clap::{Parser, Subcommand};
@@ -35,6 +36,9 @@ enum Command {
     /// Measure the bus: publish a 500 Hz state stream and 120 Hz mocap, receive them on a
     /// second LCM instance, report latency (median, p99) and losses by sequence number.
     BusCheck(buscheck::BusCheckArgs),
+    /// Move the simulated UR10e to a goal with the live controller, both on one bus (the
+    /// control layer end to end on the embedded default cell); exits 2 if not reached.
+    Reach(reach::ReachArgs),
     /// Run the live controller: one CBF-QP per UR10e state (500 Hz), commands and status
     /// on the bus, zero velocity on stale or invalid input.
     Controller(nodes::ControllerArgs),
@@ -49,6 +53,7 @@ fn main() {
         Command::Spy(args) => spy::run(cli.lcm_url.as_deref(), &args),
         Command::Log(cmd) => logs::run(cli.lcm_url.as_deref(), &cmd),
         Command::BusCheck(args) => buscheck::run(cli.lcm_url.as_deref(), &args),
+        Command::Reach(args) => reach::run(cli.lcm_url.as_deref(), &args),
         Command::Controller(args) => nodes::run_controller(cli.lcm_url.as_deref(), &args),
         Command::Sim(args) => nodes::run_sim_node(cli.lcm_url.as_deref(), &args),
     };

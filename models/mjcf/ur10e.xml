@@ -24,7 +24,7 @@
       <body name="shoulder_link" gravcomp="1" pos="0 0 0">
         <inertial pos="0.021 -0.027 0.1807" mass="7.369" diaginertia="0.03408 0.03529 0.02156"/>
         <joint name="shoulder_pan_joint" range="-6.283185307179586 6.283185307179586"/>
-        <geom name="shoulder" fromto="0 0 0 0 0 0.18" size="0.08"/>
+        <geom name="shoulder" fromto="0 0 0.1 0 0 0.2" size="0.08"/>
         <body name="upper_arm_link" gravcomp="1" pos="0 0 0.1807" quat="0.7071067811865476 0.7071067811865475 0 0">
           <inertial pos="-0.2327 0 0.158" mass="13.051" diaginertia="0.02814 0.77068 0.76943"/>
           <joint name="shoulder_lift_joint" range="-6.283185307179586 6.283185307179586"/>

@@ -24,8 +24,8 @@
       <inertia ixx="0.03408" ixy="0" ixz="0" iyy="0.03529" iyz="0" izz="0.02156"/>
     </inertial>
     <collision name="shoulder">
-      <origin xyz="0 0 0.09" rpy="0 0 0"/>
-      <geometry><capsule radius="0.08" length="0.18"/></geometry>
+      <origin xyz="0 0 0.15" rpy="0 0 0"/>
+      <geometry><capsule radius="0.08" length="0.1"/></geometry>
     </collision>
   </link>
   <link name="upper_arm_link">

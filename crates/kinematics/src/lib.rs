@@ -431,7 +431,7 @@ mod tests {
             RobotModel::from_urdf_str(&bad, "tcp"),
             Err(KinematicsError::BadLimit { field: "velocity", .. })
         ));
-        let bad = ok.replacen("<capsule radius=\"0.08\" length=\"0.18\"/>", "<sphere radius=\"0.1\"/>", 1);
+        let bad = ok.replacen("<capsule radius=\"0.08\" length=\"0.1\"/>", "<sphere radius=\"0.1\"/>", 1);
         assert!(matches!(RobotModel::from_urdf_str(&bad, "tcp"), Err(KinematicsError::BadCapsule { .. })));
         let bad = ok.replacen("type=\"revolute\"", "type=\"prismatic\"", 1);
         assert!(matches!(RobotModel::from_urdf_str(&bad, "tcp"), Err(KinematicsError::UnsupportedJoint { .. })));
