@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::bail;
-use hrc_bus::{Lcm, now_utime};
+use hrc_bus::Lcm;
 use hrc_control::{ControllerNode, HOME_Q_RAD, ur10e_model};
 use hrc_msgs::{channels, hrc};
 use hrc_twin::sim_node::{Pace, SimNodeConfig, run_sim};
@@ -58,17 +58,7 @@ pub fn run(lcm_url: Option<&str>, args: &ReachArgs) -> anyhow::Result<()> {
         bail!("--timeout must be a positive number of seconds");
     }
     let cfg = load_config(None)?;
-    let task = hrc::ActiveTask {
-        utime: now_utime(),
-        task_id: 1,
-        kind: hrc::ActiveTask::KIND_POSITION,
-        label: "reach".into(),
-        frame: "world".into(),
-        goal_m: args.goal,
-        goal_tolerance_m: 0.01,
-        speed_scale: args.speed,
-        ..Default::default()
-    };
+    let task = hrc::ActiveTask { label: "reach".into(), ..hrc_control::position_task(1, args.goal, 0.01, args.speed) };
     // Checked before anything starts, with the controller's own rules.
     hrc_control::task_from_msg(&cfg, &task).map_err(|e| anyhow::anyhow!("{}", e.reason))?;
     let lcm = Lcm::new(Some(lcm_url.unwrap_or("memq://")))?;

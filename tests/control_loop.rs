@@ -21,15 +21,22 @@ fn scene() -> std::path::PathBuf {
 }
 
 fn task(id: i64, goal: [f64; 3]) -> hrc::ActiveTask {
-    hrc::ActiveTask {
-        task_id: id,
-        kind: hrc::ActiveTask::KIND_POSITION,
-        frame: "world".into(),
-        goal_m: goal,
-        goal_tolerance_m: 0.01,
-        speed_scale: 1.0,
-        ..Default::default()
-    }
+    hrc_control::position_task(id, goal, 0.01, 1.0)
+}
+
+/// The controller node on its own thread, with `goal` as its task, until `stop`.
+fn spawn_controller(lcm: &Lcm, stop: &Arc<AtomicBool>, goal: [f64; 3]) -> thread::JoinHandle<hrc_control::RunStats> {
+    let (lcm, stop) = (lcm.clone(), stop.clone());
+    thread::spawn(move || {
+        let mut node = ControllerNode::new(
+            CellConfig::default_cell().expect("valid"),
+            ur10e_model().expect("urdf"),
+            Box::new(ActiveSetSolver::new(16, 128)),
+        )
+        .expect("node");
+        node.on_task(&task(1, goal)).expect("valid task");
+        hrc_control::run(&lcm, &mut node, &stop).expect("controller runs")
+    })
 }
 
 struct Run {
@@ -45,19 +52,7 @@ fn closed_loop(goal: [f64; 3], turtlebot: [f64; 3], sim_s: f64) -> Run {
     let lcm = Lcm::new(Some("memq://")).expect("memq");
     let stop = Arc::new(AtomicBool::new(false));
     let status = lcm.subscribe::<hrc::ControlStatus>(channels::CONTROL_STATUS, 100_000).expect("subscribe");
-    let controller = {
-        let (lcm, stop) = (lcm.clone(), stop.clone());
-        thread::spawn(move || {
-            let mut node = ControllerNode::new(
-                CellConfig::default_cell().expect("valid"),
-                ur10e_model().expect("urdf"),
-                Box::new(ActiveSetSolver::new(16, 128)),
-            )
-            .expect("node");
-            node.on_task(&task(1, goal)).expect("valid task");
-            hrc_control::run(&lcm, &mut node, &stop).expect("controller runs")
-        })
-    };
+    let controller = spawn_controller(&lcm, &stop, goal);
     let mut plant = Plant::from_scene_file(&scene(), PlantConfig::ideal(), HOME).expect("scene");
     plant.set_mocap_pose("turtlebot", turtlebot, [1.0, 0.0, 0.0, 0.0]).expect("mocap body");
     let cfg = SimNodeConfig {
@@ -137,19 +132,7 @@ fn the_arm_stops_when_states_stop() {
     let lcm = Lcm::new(Some("memq://")).expect("memq");
     let stop = Arc::new(AtomicBool::new(false));
     let cmds = lcm.subscribe::<hrc::JointVelocityCommand>(channels::JOINT_VELOCITY_COMMAND, 10_000).expect("subscribe");
-    let controller = {
-        let (lcm, stop) = (lcm.clone(), stop.clone());
-        thread::spawn(move || {
-            let mut node = ControllerNode::new(
-                CellConfig::default_cell().expect("valid"),
-                ur10e_model().expect("urdf"),
-                Box::new(ActiveSetSolver::new(16, 128)),
-            )
-            .expect("node");
-            node.on_task(&task(1, [-0.6, -0.4, 0.1])).expect("valid");
-            hrc_control::run(&lcm, &mut node, &stop).expect("runs")
-        })
-    };
+    let controller = spawn_controller(&lcm, &stop, [-0.6, -0.4, 0.1]);
     let mut plant = Plant::from_scene_file(&scene(), PlantConfig::ideal(), HOME).expect("scene");
     let cfg = SimNodeConfig {
         pace: Pace::RealTime,

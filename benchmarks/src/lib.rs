@@ -123,14 +123,6 @@ pub mod scenario {
 
     /// The task message of the scenario.
     pub fn task() -> hrc::ActiveTask {
-        hrc::ActiveTask {
-            task_id: 1,
-            kind: hrc::ActiveTask::KIND_POSITION,
-            frame: "world".into(),
-            goal_m: GOAL,
-            goal_tolerance_m: 0.01,
-            speed_scale: 1.0,
-            ..Default::default()
-        }
+        hrc_control::position_task(1, GOAL, 0.01, 1.0)
     }
 }

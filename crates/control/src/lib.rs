@@ -77,6 +77,22 @@ pub fn ur10e_model() -> Result<hrc_kinematics::RobotModel, Error> {
     Ok(hrc_kinematics::RobotModel::from_urdf_str(UR10E_URDF, "tcp")?)
 }
 
+/// A position task as the decision layer sends it: tool centre point to `goal_m`
+/// (world frame) within `tolerance_m`, at `speed_scale` of the joint speed limits, with
+/// the configured clearances.
+pub fn position_task(task_id: i64, goal_m: [f64; 3], tolerance_m: f64, speed_scale: f64) -> hrc::ActiveTask {
+    hrc::ActiveTask {
+        utime: now_utime(),
+        task_id,
+        kind: hrc::ActiveTask::KIND_POSITION,
+        frame: "world".into(),
+        goal_m,
+        goal_tolerance_m: tolerance_m,
+        speed_scale,
+        ..Default::default()
+    }
+}
+
 /// Counters of a controller run.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct RunStats {

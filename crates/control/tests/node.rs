@@ -33,15 +33,7 @@ fn mocap() -> hrc::MocapFrame {
 }
 
 fn task(id: i64, goal: [f64; 3]) -> hrc::ActiveTask {
-    hrc::ActiveTask {
-        task_id: id,
-        kind: hrc::ActiveTask::KIND_POSITION,
-        frame: "world".into(),
-        goal_m: goal,
-        goal_tolerance_m: 0.01,
-        speed_scale: 1.0,
-        ..Default::default()
-    }
+    hrc_control::position_task(id, goal, 0.01, 1.0)
 }
 
 const STOP: i32 = hrc::ControlStatus::FLAG_STATE_STALE
