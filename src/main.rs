@@ -4,6 +4,7 @@
 mod buscheck;
 mod logs;
 mod nodes;
+mod predict;
 mod reach;
 mod spy;
 
@@ -36,6 +37,9 @@ enum Command {
     /// Measure the bus: publish a 500 Hz state stream and 120 Hz mocap, receive them on a
     /// second LCM instance, report latency (median, p99) and losses by sequence number.
     BusCheck(buscheck::BusCheckArgs),
+    /// Predict a task in the MuJoCo twin from a scenario file: verdict, reason and
+    /// verified relaxed alternatives.
+    Predict(predict::PredictArgs),
     /// Move the simulated UR10e to a goal with the live controller, both on one bus (the
     /// control layer end to end on the embedded default cell); exits 2 if not reached.
     Reach(reach::ReachArgs),
@@ -53,6 +57,7 @@ fn main() {
         Command::Spy(args) => spy::run(cli.lcm_url.as_deref(), &args),
         Command::Log(cmd) => logs::run(cli.lcm_url.as_deref(), &cmd),
         Command::BusCheck(args) => buscheck::run(cli.lcm_url.as_deref(), &args),
+        Command::Predict(args) => predict::run(&args),
         Command::Reach(args) => reach::run(cli.lcm_url.as_deref(), &args),
         Command::Controller(args) => nodes::run_controller(cli.lcm_url.as_deref(), &args),
         Command::Sim(args) => nodes::run_sim_node(cli.lcm_url.as_deref(), &args),

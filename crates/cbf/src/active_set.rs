@@ -36,6 +36,9 @@ pub struct ActiveSetSolver {
     resid: Vec<f64>,
     kkt: Vec<f64>,
     sol: Vec<f64>,
+    xp: Vec<f64>,
+    /// The passive set of the previous solve, tried first (warm start).
+    warm: Vec<usize>,
     /// Outer iterations of the last solve.
     pub iterations: usize,
 }
@@ -60,6 +63,8 @@ impl ActiveSetSolver {
             resid: vec![0.0; p],
             kkt: vec![0.0; (2 * max_n) * (2 * max_n + 1)],
             sol: vec![0.0; 2 * max_n],
+            xp: vec![0.0; max_n],
+            warm: Vec::with_capacity(max_n + 1),
             iterations: 0,
         }
     }
@@ -211,6 +216,10 @@ impl QpSolver for ActiveSetSolver {
         "active-set"
     }
 
+    fn reset(&mut self) {
+        self.warm.clear();
+    }
+
     fn solve(&mut self, qp: &Qp, x: &mut [f64]) -> QpStatus {
         let (n, m) = (qp.n(), qp.m());
         if n > self.max_n || m > self.max_m || x.len() < n || !qp.is_well_formed() {
@@ -219,13 +228,17 @@ impl QpSolver for ActiveSetSolver {
         let p = n + 1;
         self.iterations = 0;
         // Ẽ columns: E_i = c_i ∘ g^{-1/2}, f_i = b_i + Σ_j c_ij a_j / g_j.
+        for j in 0..n {
+            self.xp[j] = 1.0 / qp.g[j].sqrt();
+            self.sol[j] = qp.a[j] / qp.g[j];
+        }
         for i in 0..m {
             let row = qp.row(i);
             let col = &mut self.e[i * p..(i + 1) * p];
             let mut f = qp.b[i];
             for j in 0..n {
-                col[j] = row[j] / qp.g[j].sqrt();
-                f += row[j] * qp.a[j] / qp.g[j];
+                col[j] = row[j] * self.xp[j];
+                f += row[j] * self.sol[j];
             }
             col[n] = f;
         }
@@ -233,6 +246,31 @@ impl QpSolver for ActiveSetSolver {
         self.passive[..m].fill(false);
         self.blocked[..m].fill(false);
         self.list.clear();
+        // Warm start: the previous tick's active rows, as long as the least-squares
+        // solution on them stays positive (dropping the most negative one otherwise).
+        // Any such set is a valid starting point of Lawson and Hanson's iteration.
+        for &i in &self.warm {
+            if i < m && !self.passive[i] {
+                self.passive[i] = true;
+                self.list.push(i);
+            }
+        }
+        while !self.list.is_empty() {
+            if !self.passive_least_squares(p) {
+                self.list.clear();
+                break;
+            }
+            let worst = self.list.iter().copied().min_by(|&a, &b| self.z[a].total_cmp(&self.z[b]));
+            match worst {
+                Some(w) if self.z[w] <= 0.0 => self.list.retain(|&i| i != w),
+                _ => break,
+            }
+        }
+        self.passive[..m].fill(false);
+        for &i in &self.list {
+            self.passive[i] = true;
+            self.u[i] = self.z[i];
+        }
 
         let max_outer = 3 * m + 10;
         let mut inner_total = 0;
@@ -311,6 +349,8 @@ impl QpSolver for ActiveSetSolver {
                 });
             }
         }
+        self.warm.clear();
+        self.warm.extend_from_slice(&self.list);
         self.residual(p, m);
         let rn = self.resid[n];
         let rnorm = dot(&self.resid[..p], &self.resid[..p]).sqrt();

@@ -1,7 +1,8 @@
 //! Assembly of the CBF-QP of DESIGN.md §2 for one control tick.
 //!
 //! Decision variables `x = [u (6), δ (1 if a goal is set), η (one per relaxable obstacle,
-//! relaxation search only)]`; cost `‖u‖² + l (δ² + ‖η‖²)`.
+//! relaxation search only)]`; cost `‖u‖² + l δ² + l_η ‖η‖²` with `l_η = 10⁻³ l` (the
+//! paper's eq. 6 weighs both with `l`; see [`RELAXATION_WEIGHT_RATIO`]).
 //!
 //! | row | barrier `h` | constraint |
 //! | --- | --- | --- |
@@ -34,6 +35,9 @@ use hrc_kinematics::{DOF, KinematicsData, RobotModel};
 use crate::geometry::{Shape, segment_proximity};
 use crate::qp::{CapacityError, Qp, QpSolver, QpStatus, dot};
 
+/// Weight of η relative to δ in the relaxation search.
+pub const RELAXATION_WEIGHT_RATIO: f64 = 1e-3;
+
 /// Gains and limits of the CBF-QP. There is no `Default`: every safety-relevant value
 /// must come from configuration. [`CbfParams::validate`] names a bad field.
 #[derive(Debug, Clone, PartialEq)]
@@ -60,6 +64,18 @@ pub struct CbfParams {
     pub accel_max_radps2: f64,
     /// Workspace half-spaces every moving capsule must stay in.
     pub planes: Vec<Plane>,
+    /// Which capsules keep the clearance to objects (the operator separation always
+    /// applies to every capsule).
+    pub object_capsules: CapsuleGuard,
+}
+
+/// Which link capsules get obstacle rows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CapsuleGuard {
+    /// Every capsule of the arm (this project's default).
+    All,
+    /// Only the tool, as in the paper (the end-effector position alone).
+    ToolOnly,
 }
 
 /// A half-space `normal · p ≥ offset_m` (normal of unit length, world frame).
@@ -419,8 +435,16 @@ impl CbfController {
         if self.qp.reset(n).is_err() {
             return false;
         }
+        // In the relaxation search η is much cheaper than δ: the search is to find how
+        // far a limit must give for the task to complete, not a compromise between the two
+        // (with equal weights the fading pull of the quadratic task barrier stops the arm
+        // a centimetre inside the clearance, far from the goal).
         for j in 0..n {
-            self.qp.g[j] = if j < DOF { 2.0 } else { 2.0 * p.slack_weight };
+            self.qp.g[j] = match j {
+                _ if j < DOF => 2.0,
+                _ if Some(j) == delta_var => 2.0 * p.slack_weight,
+                _ => 2.0 * p.slack_weight * RELAXATION_WEIGHT_RATIO,
+            };
         }
         let mut row = [0.0f64; 64];
         let row = &mut row[..n];
@@ -454,7 +478,14 @@ impl CbfController {
                 Shape::Sphere { radius_m, .. } => radius_m,
                 _ => 0.0,
             };
-            for c in 0..self.model.capsules.len() {
+            let ncaps = self.model.capsules.len();
+            for c in 0..ncaps {
+                if o.kind == ObstacleKind::Object
+                    && self.params.object_capsules == CapsuleGuard::ToolOnly
+                    && c + 1 != ncaps
+                {
+                    continue;
+                }
                 let cap = self.kin.capsules_world[c];
                 let frame = self.model.capsules[c].frame;
                 let prox = segment_proximity(&cap.a, &cap.b, &o.shape);

@@ -151,9 +151,9 @@ impl Shape {
 }
 
 /// Iterations of the golden-section search along the segment (the distance to a convex
-/// shape is convex along a line, so the search converges to the closest point); 30
-/// iterations narrow it to 6e-7 of the segment's length.
-const SEARCH_ITERATIONS: usize = 30;
+/// shape is convex along a line, so the search converges to the closest point); 24
+/// iterations narrow it to 1e-5 of the segment's length (6 µm on the upper arm).
+const SEARCH_ITERATIONS: usize = 24;
 
 /// Closest approach between the segment `a`–`b` and `shape`.
 pub fn segment_proximity(a: &Point3<f64>, b: &Point3<f64>, shape: &Shape) -> Proximity {
@@ -254,7 +254,10 @@ mod tests {
             };
             let p = segment_proximity(&a, &b, &shape);
             let reference = brute(&a, &b, &shape);
-            proptest::prop_assert!(p.distance_m <= reference + 1e-6, "{} vs {}", p.distance_m, reference);
+            // The search narrows the parameter to 1e-5 of the length; at a box edge the
+            // distance grows linearly from the minimum, so allow 2e-5 of the length.
+            let len = (b - a).norm();
+            proptest::prop_assert!(p.distance_m <= reference + 1e-9 + 2e-5 * len, "{} vs {}", p.distance_m, reference);
             // The sampled reference is an upper bound of the true minimum (5e-4 m sampling).
             proptest::prop_assert!(p.distance_m >= reference - 5e-4, "{} vs {}", p.distance_m, reference);
             proptest::prop_assert!((p.normal.norm() - 1.0).abs() < 1e-9);

@@ -158,4 +158,7 @@ pub trait QpSolver {
     fn name(&self) -> &'static str;
     /// Solves `qp`, writing the solution into `x[..qp.n()]` when `Solved`.
     fn solve(&mut self, qp: &Qp, x: &mut [f64]) -> QpStatus;
+    /// Forgets anything carried from one solve to the next (warm starts), so that a new
+    /// sequence of problems is solved as from a fresh solver.
+    fn reset(&mut self) {}
 }

@@ -27,6 +27,7 @@ fn params() -> CbfParams {
         dt_s: 0.002,
         accel_max_radps2: 40.0,
         planes: vec![Plane { normal: Vector3::z(), offset_m: 0.0 }],
+        object_capsules: hrc_cbf::CapsuleGuard::All,
     }
 }
 

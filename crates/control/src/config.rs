@@ -45,6 +45,17 @@ pub struct CbfSection {
     pub gamma_workspace: f64,
     pub slack_weight: f64,
     pub dt_s: f64,
+    /// `"all"` capsules keep the object clearances, or only the `"tool"` (the paper).
+    pub object_capsules: GuardSection,
+}
+
+/// `cbf.object_capsules`
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+#[allow(missing_docs)]
+pub enum GuardSection {
+    All,
+    Tool,
 }
 
 /// `[limits]`
@@ -283,6 +294,10 @@ impl CellConfig {
                     Plane { normal: n / norm, offset_m: p.offset_m / norm }
                 })
                 .collect(),
+            object_capsules: match c.object_capsules {
+                GuardSection::All => hrc_cbf::CapsuleGuard::All,
+                GuardSection::Tool => hrc_cbf::CapsuleGuard::ToolOnly,
+            },
         }
     }
 

@@ -6,6 +6,8 @@
 //!   model mismatch) that offline runs use instead of the real UR10e.
 
 pub mod plant;
+pub mod predictor;
+pub mod scenario;
 pub mod sim_node;
 
 use std::path::Path;
@@ -42,6 +44,8 @@ pub enum TwinError {
     },
     /// The bus failed.
     Bus(String),
+    /// The CBF controller could not be built.
+    Cbf(String),
     /// MuJoCo rejected a model.
     Model {
         /// The file, or `<string>`.
@@ -59,6 +63,7 @@ impl std::fmt::Display for TwinError {
             }
             TwinError::Model { source_name, message } => write!(f, "cannot load {source_name}: {message}"),
             TwinError::Bus(e) => write!(f, "bus: {e}"),
+            TwinError::Cbf(e) => write!(f, "CBF-QP: {e}"),
             TwinError::MissingName { kind, name } => write!(f, "the model has no {kind} named {name:?}"),
             TwinError::Config { field, value } => write!(f, "{field} = {value} is out of range"),
         }

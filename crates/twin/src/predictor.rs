@@ -1,0 +1,808 @@
+//! The prediction module (paper §IV-B, eq. 6): will a task work, and if not, what would?
+//!
+//! A [`Predictor`] owns an immutable MuJoCo model of the cell and the live controller's
+//! configuration. [`Predictor::predict`] takes a [`Snapshot`] (joint state and tracked
+//! bodies with their velocities) and a [`PredictionSpec`], and rolls the closed loop of the
+//! *same* CBF-QP code as the live controller (`hrc_cbf::CbfController`) forward in MuJoCo,
+//! 2 ms per step, with the obstacles extrapolated along their tracked velocities:
+//!
+//! - **feasible** when the tool reaches the goal within the horizon, no arm geom touches
+//!   anything, no joint limit is crossed and every clearance holds (1 cm tolerance);
+//! - otherwise **infeasible with a reason**: which body touched what and when, how far the
+//!   task stayed from its goal and which clearance held it back, which joint hit its limit.
+//!
+//! When infeasible and relaxation is allowed, the relaxed problem (η free on the relaxable
+//! clearances) is rolled out to learn how close the arm must get; candidate alternatives
+//! (a smaller clearance, a lower speed, both) are derived from it and each is
+//! **re-simulated with the relaxed values as hard limits**; the ones that work are ranked
+//! by the size of the relaxation, then by completion time.
+//!
+//! Rollouts never touch a live twin: each worker thread owns an `MjData` into which the
+//! snapshot is copied, so the same snapshot gives the same answer, bit for bit, with any
+//! number of threads.
+
+use std::path::Path;
+use std::time::Instant;
+
+use mujoco_rs::prelude::*;
+use nalgebra::{Point3, Quaternion, UnitQuaternion, Vector3, Vector6};
+
+use hrc_cbf::{
+    ActiveSetSolver, CbfController, ClarabelSolver, Obstacle, ObstacleKind, QpSolver, Relaxation, RowKind, TaskSpec,
+};
+use hrc_control::CellConfig;
+use hrc_kinematics::RobotModel;
+
+use crate::TwinError;
+use crate::plant::JOINTS;
+
+/// A tracked body at the snapshot's time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyState {
+    /// The rigid body's name (as configured and in the scene).
+    pub name: String,
+    /// Position, world frame, m.
+    pub position_m: [f64; 3],
+    /// Orientation, unit quaternion w x y z.
+    pub quaternion_wxyz: [f64; 4],
+    /// Tracked velocity, world frame, m/s.
+    pub velocity_mps: [f64; 3],
+}
+
+/// The state a prediction starts from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapshot {
+    /// Joint positions, rad.
+    pub q_rad: [f64; 6],
+    /// Joint velocities, rad/s.
+    pub qd_radps: [f64; 6],
+    /// Every tracked body the configuration names (operator and objects).
+    pub bodies: Vec<BodyState>,
+}
+
+/// Which QP solver the rollouts use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SolverKind {
+    /// The dense active-set solver.
+    ActiveSet,
+    /// Clarabel.
+    Clarabel,
+}
+
+/// What to predict.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PredictionSpec {
+    /// Tool centre point goal, world frame, m.
+    pub goal_m: [f64; 3],
+    /// Reached within this distance, m.
+    pub tolerance_m: f64,
+    /// Joint speed scale in force, (0, 1].
+    pub speed_scale: f64,
+    /// Clearance in force per configured object (configuration order), m.
+    pub clearance_m: Vec<f64>,
+    /// Simulated window, s.
+    pub horizon_s: f64,
+    /// Search and verify relaxed alternatives when infeasible.
+    pub allow_relaxation: bool,
+    /// At most this many alternatives.
+    pub max_alternatives: usize,
+}
+
+/// Why a task is infeasible.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reason {
+    /// Feasible.
+    None,
+    /// The goal was not reached within the horizon.
+    NotConverged,
+    /// A hard limit was crossed (joint limit, clearance, separation).
+    LimitViolated,
+    /// An arm geom touched something.
+    Contact,
+    /// No command satisfied the hard limits for most of the run.
+    QpInfeasible,
+}
+
+/// One closed-loop rollout.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rollout {
+    /// The goal was reached.
+    pub reached: bool,
+    /// When, s.
+    pub time_to_goal_s: Option<f64>,
+    /// Distance from the goal at the end, m.
+    pub final_error_m: f64,
+    /// Smallest arm–object surface distance, per configured object, m.
+    pub min_distance_m: Vec<f64>,
+    /// Smallest arm–operator surface distance, m.
+    pub min_operator_distance_m: f64,
+    /// Arm–object surface distance at the last step, per configured object, m.
+    pub final_distance_m: Vec<f64>,
+    /// Largest η needed per configured object (relaxed rollouts).
+    pub max_eta: Vec<f64>,
+    /// Contacts seen: (arm geom, other geom, time s), first occurrence of each pair.
+    pub contacts: Vec<(String, String, f64)>,
+    /// Deepest joint-limit crossing, rad (0 if none).
+    pub joint_limit_violation_rad: f64,
+    /// Ticks without a QP solution.
+    pub qp_failures: usize,
+    /// Simulated steps.
+    pub steps: usize,
+    /// The run stopped early because the task made no progress for 1 s.
+    pub stalled: bool,
+    /// A hash of every step's joint positions (determinism checks).
+    pub trajectory_hash: u64,
+}
+
+/// A verified alternative.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Alternative {
+    /// Clearance per configured object, m.
+    pub clearance_m: Vec<f64>,
+    /// Speed scale.
+    pub speed_scale: f64,
+    /// The verifying rollout (hard limits at these values).
+    pub rollout: Rollout,
+    /// Whether it verified.
+    pub feasible: bool,
+    /// One sentence for speech.
+    pub explanation: String,
+}
+
+/// The answer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    /// The task works as asked.
+    pub feasible: bool,
+    /// Why not.
+    pub reason: Reason,
+    /// One sentence (empty when feasible).
+    pub reason_text: String,
+    /// The nominal rollout.
+    pub rollout: Rollout,
+    /// Verified alternatives, best first (only feasible ones).
+    pub alternatives: Vec<Alternative>,
+    /// Every candidate tried, in generation order (feasible or not).
+    pub candidates_tried: usize,
+    /// Wall time of the whole answer, ms.
+    pub wall_time_ms: f64,
+}
+
+/// Errors of a prediction: bad input, never a verdict from bad data.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum PredictError {
+    /// A number is not finite.
+    NonFinite(&'static str),
+    /// Horizon not in (0, 60] s.
+    Horizon(f64),
+    /// A body the configuration needs is missing from the snapshot.
+    MissingBody(String),
+    /// A body of the snapshot is not in the scene.
+    UnknownBody(String),
+    /// Another value out of range.
+    Range {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The goal is outside the configured workspace.
+    GoalOutsideWorkspace([f64; 3]),
+}
+
+impl std::fmt::Display for PredictError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PredictError::NonFinite(what) => write!(f, "{what} is not finite"),
+            PredictError::Horizon(h) => write!(f, "horizon {h} s must be in (0, 60]"),
+            PredictError::MissingBody(n) => write!(f, "the snapshot has no pose for {n:?}"),
+            PredictError::UnknownBody(n) => write!(f, "body {n:?} is not in the scene"),
+            PredictError::Range { field, value } => write!(f, "{field} = {value} is out of range"),
+            PredictError::GoalOutsideWorkspace(g) => {
+                write!(f, "the goal ({:.3}, {:.3}, {:.3}) m is outside the workspace", g[0], g[1], g[2])
+            }
+        }
+    }
+}
+
+impl std::error::Error for PredictError {}
+
+/// The cell in MuJoCo, resolved once.
+struct TwinModel {
+    model: MjModel,
+    qpos_adr: [usize; 6],
+    dof_adr: [usize; 6],
+    actuator: [usize; 6],
+    mocap: Vec<(String, usize)>,
+    geom_is_arm: Vec<bool>,
+    geom_names: Vec<String>,
+}
+
+/// The predictor: model, configuration and the number of worker threads.
+pub struct Predictor {
+    twin: TwinModel,
+    cfg: CellConfig,
+    template: CbfController,
+    threads: usize,
+    solver: SolverKind,
+    /// Stop a rollout when the error shrank by less than this over `stall_window_s`.
+    stall_window_s: f64,
+}
+
+impl std::fmt::Debug for Predictor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Predictor").field("threads", &self.threads).field("solver", &self.solver).finish()
+    }
+}
+
+fn is_arm_body(model: &MjModel, mut b: usize, shoulder: usize) -> bool {
+    loop {
+        if b == shoulder {
+            return true;
+        }
+        if b == 0 {
+            return false;
+        }
+        b = model.body_parentid()[b] as usize;
+    }
+}
+
+impl Predictor {
+    /// A predictor for the scene in `scene` (MJCF) with the controller's configuration and
+    /// robot model. `threads` ≥ 1 workers run candidates in parallel.
+    pub fn new(
+        scene: &Path,
+        cfg: CellConfig,
+        robot: RobotModel,
+        threads: usize,
+        solver: SolverKind,
+    ) -> Result<Self, TwinError> {
+        crate::check_mujoco()?;
+        let model = MjModel::from_xml(scene)
+            .map_err(|e| TwinError::Model { source_name: scene.display().to_string(), message: e.to_string() })?;
+        let id = |kind, name: &str| {
+            model
+                .name_to_id(kind, name)
+                .ok_or_else(|| TwinError::MissingName { kind: format!("{kind:?}"), name: name.to_owned() })
+        };
+        let mut qpos_adr = [0; 6];
+        let mut dof_adr = [0; 6];
+        let mut actuator = [0; 6];
+        for (i, j) in JOINTS.iter().enumerate() {
+            let jid = id(MjtObjBase::mjOBJ_JOINT, j)?;
+            qpos_adr[i] = model.jnt_qposadr()[jid] as usize;
+            dof_adr[i] = model.jnt_dofadr()[jid] as usize;
+            actuator[i] = id(MjtObjBase::mjOBJ_ACTUATOR, &j.replace("_joint", ""))?;
+        }
+        let shoulder = id(MjtObjBase::mjOBJ_BODY, "shoulder_link")?;
+        let ngeom = model.ffi().ngeom as usize;
+        let geom_is_arm = (0..ngeom).map(|g| is_arm_body(&model, model.geom_bodyid()[g] as usize, shoulder)).collect();
+        let geom_names = (0..ngeom)
+            .map(|g| model.id_to_name(MjtObjBase::mjOBJ_GEOM, g).map_or_else(|| format!("geom{g}"), str::to_owned))
+            .collect();
+        let mut mocap = Vec::new();
+        for b in 0..model.ffi().nbody as usize {
+            let m = model.body_mocapid()[b];
+            if m >= 0
+                && let Some(name) = model.id_to_name(MjtObjBase::mjOBJ_BODY, b)
+            {
+                mocap.push((name.to_owned(), m as usize));
+            }
+        }
+        // Every configured body must be a mocap body of the scene.
+        for name in std::iter::once(&cfg.operator.body).chain(cfg.obstacles.iter().map(|o| &o.body)) {
+            if !mocap.iter().any(|(n, _)| n == name) {
+                return Err(TwinError::MissingName { kind: "mocap body".into(), name: name.clone() });
+            }
+        }
+        let template = CbfController::new(robot, cfg.cbf_params(), cfg.obstacles.len() + 1)
+            .map_err(|e| TwinError::Cbf(e.to_string()))?;
+        Ok(Predictor {
+            twin: TwinModel { model, qpos_adr, dof_adr, actuator, mocap, geom_is_arm, geom_names },
+            cfg,
+            template,
+            threads: threads.max(1),
+            solver,
+            stall_window_s: 0.5,
+        })
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &CellConfig {
+        &self.cfg
+    }
+
+    /// The world position of a site of the scene (pick and place locations).
+    pub fn site_position(&self, name: &str) -> Option<[f64; 3]> {
+        let id = self.twin.model.name_to_id(MjtObjBase::mjOBJ_SITE, name)?;
+        let mut data = MjData::new(&self.twin.model);
+        data.forward();
+        Some(data.site_xpos()[id])
+    }
+
+    /// Sets the number of worker threads (≥ 1).
+    pub fn set_threads(&mut self, threads: usize) {
+        self.threads = threads.max(1);
+    }
+
+    fn validate(&self, snap: &Snapshot, spec: &PredictionSpec) -> Result<(), PredictError> {
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        if !finite(&snap.q_rad) || !finite(&snap.qd_radps) {
+            return Err(PredictError::NonFinite("the joint state of the snapshot"));
+        }
+        for b in &snap.bodies {
+            if !finite(&b.position_m) || !finite(&b.quaternion_wxyz) || !finite(&b.velocity_mps) {
+                return Err(PredictError::NonFinite("a body pose of the snapshot"));
+            }
+            if !self.twin.mocap.iter().any(|(n, _)| n == &b.name) {
+                return Err(PredictError::UnknownBody(b.name.clone()));
+            }
+        }
+        for name in std::iter::once(&self.cfg.operator.body).chain(self.cfg.obstacles.iter().map(|o| &o.body)) {
+            if !snap.bodies.iter().any(|b| &b.name == name) {
+                return Err(PredictError::MissingBody(name.clone()));
+            }
+        }
+        if !finite(&spec.goal_m) {
+            return Err(PredictError::NonFinite("the goal"));
+        }
+        if !(spec.horizon_s.is_finite() && spec.horizon_s > 0.0 && spec.horizon_s <= 60.0) {
+            return Err(PredictError::Horizon(spec.horizon_s));
+        }
+        if !(spec.tolerance_m.is_finite() && spec.tolerance_m > 0.0) {
+            return Err(PredictError::Range { field: "tolerance_m", value: spec.tolerance_m });
+        }
+        if !(spec.speed_scale.is_finite() && spec.speed_scale > 0.0 && spec.speed_scale <= 1.0) {
+            return Err(PredictError::Range { field: "speed_scale", value: spec.speed_scale });
+        }
+        if spec.clearance_m.len() != self.cfg.obstacles.len() {
+            return Err(PredictError::Range { field: "clearance_m (count)", value: spec.clearance_m.len() as f64 });
+        }
+        for (c, o) in spec.clearance_m.iter().zip(&self.cfg.obstacles) {
+            if !(c.is_finite() && *c >= o.min_clearance_m) || (*c < o.clearance_m && !o.relaxable) {
+                return Err(PredictError::Range { field: "clearance_m", value: *c });
+            }
+        }
+        if !self.cfg.goal_in_workspace(&Point3::from(spec.goal_m)) {
+            return Err(PredictError::GoalOutsideWorkspace(spec.goal_m));
+        }
+        Ok(())
+    }
+
+    /// Predicts the task from the snapshot; see the module documentation.
+    pub fn predict(&self, snap: &Snapshot, spec: &PredictionSpec) -> Result<Prediction, PredictError> {
+        let start = Instant::now();
+        self.validate(snap, spec)?;
+        let nominal =
+            Candidate { clearance_m: spec.clearance_m.clone(), speed_scale: spec.speed_scale, relax: Relaxation::Off };
+        let mut first = vec![nominal.clone()];
+        let any_relaxable = self.cfg.obstacles.iter().any(|o| o.relaxable);
+        if spec.allow_relaxation && any_relaxable {
+            // Speculatively run the relaxed problem alongside the nominal one: both fit
+            // the two cores, and the relaxed run is needed whenever the nominal fails.
+            first.push(Candidate { relax: Relaxation::On, ..nominal.clone() });
+        }
+        let runs = self.run_all(snap, spec, &first);
+        let nominal_run = runs[0].clone();
+        let (feasible, reason, reason_text) = self.verdict(&nominal_run, spec);
+        let mut prediction = Prediction {
+            feasible,
+            reason,
+            reason_text,
+            rollout: nominal_run,
+            alternatives: Vec::new(),
+            candidates_tried: 0,
+            wall_time_ms: 0.0,
+        };
+        if !feasible && spec.allow_relaxation && spec.max_alternatives > 0 {
+            if let Some(relaxed) = runs.get(1) {
+                let moving = snap.bodies.iter().any(|b| b.velocity_mps.iter().any(|v| v.abs() > 1e-3));
+                let candidates = self.candidates(spec, relaxed, moving);
+                prediction.candidates_tried = candidates.len();
+                let verified = self.run_all(snap, spec, &candidates);
+                let mut alts: Vec<Alternative> = candidates
+                    .into_iter()
+                    .zip(verified)
+                    .map(|(c, r)| {
+                        let ok =
+                            self.verdict(&r, &PredictionSpec { clearance_m: c.clearance_m.clone(), ..spec.clone() }).0;
+                        let explanation = self.explain(spec, &c, &r);
+                        Alternative {
+                            clearance_m: c.clearance_m,
+                            speed_scale: c.speed_scale,
+                            rollout: r,
+                            feasible: ok,
+                            explanation,
+                        }
+                    })
+                    .filter(|a| a.feasible)
+                    .collect();
+                alts.sort_by(|a, b| {
+                    let (ra, rb) = (self.relaxation_size(spec, a), self.relaxation_size(spec, b));
+                    ra.total_cmp(&rb).then(
+                        a.rollout
+                            .time_to_goal_s
+                            .unwrap_or(f64::INFINITY)
+                            .total_cmp(&b.rollout.time_to_goal_s.unwrap_or(f64::INFINITY)),
+                    )
+                });
+                alts.truncate(spec.max_alternatives);
+                if alts.is_empty() {
+                    prediction.reason_text.push_str(" No relaxation I am allowed to make would help.");
+                }
+                prediction.alternatives = alts;
+            } else if !any_relaxable {
+                prediction.reason_text.push_str(" None of the limits involved may be relaxed.");
+            }
+        }
+        prediction.wall_time_ms = start.elapsed().as_secs_f64() * 1e3;
+        Ok(prediction)
+    }
+
+    /// Relative size of a relaxation: clearance given up (fraction of nominal, summed) plus
+    /// speed given up.
+    fn relaxation_size(&self, spec: &PredictionSpec, a: &Alternative) -> f64 {
+        let clearance: f64 = a
+            .clearance_m
+            .iter()
+            .zip(&spec.clearance_m)
+            .map(|(c, n)| if *n > 0.0 { ((n - c) / n).max(0.0) } else { 0.0 })
+            .sum();
+        clearance + (spec.speed_scale - a.speed_scale).max(0.0) / spec.speed_scale
+    }
+
+    fn verdict(&self, r: &Rollout, spec: &PredictionSpec) -> (bool, Reason, String) {
+        const TOL: f64 = 0.01;
+        if let Some((arm, other, t)) = r.contacts.first() {
+            return (
+                false,
+                Reason::Contact,
+                format!("My {} would touch the {} after {:.1} seconds.", speak(arm), speak(other), t),
+            );
+        }
+        if r.joint_limit_violation_rad > 1e-6 {
+            return (false, Reason::LimitViolated, "A joint would run into its limit.".to_owned());
+        }
+        if r.min_operator_distance_m < self.cfg.operator.separation_m - TOL {
+            return (
+                false,
+                Reason::LimitViolated,
+                format!(
+                    "I would come within {:.0} centimetres of you; I keep {:.0}.",
+                    r.min_operator_distance_m.max(0.0) * 100.0,
+                    self.cfg.operator.separation_m * 100.0
+                ),
+            );
+        }
+        for (k, o) in self.cfg.obstacles.iter().enumerate() {
+            if r.min_distance_m[k] < spec.clearance_m[k] - TOL {
+                return (
+                    false,
+                    Reason::LimitViolated,
+                    format!(
+                        "I would come within {:.0} centimetres of the {}; I must keep {:.0}.",
+                        r.min_distance_m[k].max(0.0) * 100.0,
+                        speak(&o.body),
+                        spec.clearance_m[k] * 100.0
+                    ),
+                );
+            }
+        }
+        if !r.reached {
+            // Which limit held the task back: the one the arm ended up against.
+            // The object the arm came closest to its clearance, if within 5 cm of it.
+            let mut blocker = None;
+            let mut best = 0.05;
+            for (k, o) in self.cfg.obstacles.iter().enumerate() {
+                let margin = r.min_distance_m[k] - spec.clearance_m[k];
+                if margin < best {
+                    best = margin;
+                    blocker =
+                        Some(format!("{:.0} centimetres from the {}", spec.clearance_m[k] * 100.0, speak(&o.body)));
+                }
+            }
+            if blocker.is_none() && r.min_operator_distance_m < self.cfg.operator.separation_m + 0.05 {
+                blocker = Some(format!("{:.0} centimetres from you", self.cfg.operator.separation_m * 100.0));
+            }
+            let why = match blocker {
+                Some(b) => format!(" because I have to keep {b}"),
+                None if r.qp_failures > r.steps / 2 => " because no motion satisfies my limits".to_owned(),
+                None => String::new(),
+            };
+            let reason = if r.qp_failures > r.steps / 2 { Reason::QpInfeasible } else { Reason::NotConverged };
+            return (
+                false,
+                reason,
+                format!("I cannot reach the goal{why}: I would stop {:.0} centimetres short.", r.final_error_m * 100.0),
+            );
+        }
+        (true, Reason::None, String::new())
+    }
+
+    fn explain(&self, spec: &PredictionSpec, c: &Candidate, r: &Rollout) -> String {
+        let mut parts = Vec::new();
+        for (k, o) in self.cfg.obstacles.iter().enumerate() {
+            if c.clearance_m[k] < spec.clearance_m[k] - 1e-9 {
+                parts.push(format!("keep {:.0} centimetres from the {}", c.clearance_m[k] * 100.0, speak(&o.body)));
+            }
+        }
+        if c.speed_scale < spec.speed_scale - 1e-9 {
+            parts.push(format!("move at {:.0} percent speed", c.speed_scale * 100.0));
+        }
+        let t = r.time_to_goal_s.map_or(String::new(), |t| format!("; it would take about {:.0} seconds", t.max(1.0)));
+        format!("I can do it if I {}{t}. Shall I?", parts.join(" and "))
+    }
+
+    /// Candidates from the relaxed rollout (paper eq. 6). For each relaxable object the
+    /// relaxed run tells two clearances: the distance it ended at, next to the goal (an
+    /// upper estimate of what the task needs), and the closest it came on the way (a
+    /// lower one). Candidates: the upper estimate, the midpoint, the lower one, and each
+    /// bound 2 cm further (rounded down to a centimetre, never below the floor, duplicates
+    /// dropped), each also at 40 % speed, and 40 % speed alone when something moves.
+    fn candidates(&self, spec: &PredictionSpec, relaxed: &Rollout, moving: bool) -> Vec<Candidate> {
+        let cm = |v: f64| (v * 100.0).floor() / 100.0;
+        let pick = |f: &dyn Fn(f64, f64, f64) -> f64| -> Vec<f64> {
+            self.cfg
+                .obstacles
+                .iter()
+                .enumerate()
+                .map(|(k, o)| {
+                    let nominal = spec.clearance_m[k];
+                    let hi = relaxed.final_distance_m[k].min(nominal);
+                    let lo = relaxed.min_distance_m[k].min(hi);
+                    if !o.relaxable || relaxed.min_distance_m[k] >= nominal - 1e-3 {
+                        nominal
+                    } else {
+                        cm(f(hi, lo, nominal) - 0.005).clamp(o.min_clearance_m, nominal)
+                    }
+                })
+                .collect()
+        };
+        let mut clearances: Vec<Vec<f64>> = Vec::new();
+        for c in [
+            pick(&|hi, _, _| hi),
+            pick(&|hi, lo, _| 0.5 * (hi + lo)),
+            pick(&|_, lo, _| lo),
+            pick(&|hi, _, _| hi - 0.02),
+            pick(&|_, lo, _| lo - 0.02),
+        ] {
+            if c != spec.clearance_m && !clearances.contains(&c) {
+                clearances.push(c);
+            }
+        }
+        let slow = (spec.speed_scale * 0.4).max(self.cfg.limits.speed_scale_min);
+        let mut out = Vec::new();
+        for c in &clearances {
+            out.push(Candidate { clearance_m: c.clone(), speed_scale: spec.speed_scale, relax: Relaxation::Off });
+            if slow < spec.speed_scale {
+                out.push(Candidate { clearance_m: c.clone(), speed_scale: slow, relax: Relaxation::Off });
+            }
+        }
+        // Slowing down alone only helps against something that moves.
+        if slow < spec.speed_scale && moving {
+            out.push(Candidate { clearance_m: spec.clearance_m.clone(), speed_scale: slow, relax: Relaxation::Off });
+        }
+        out
+    }
+
+    /// Runs candidates on the worker threads (each takes the next unclaimed candidate);
+    /// results in candidate order. Every rollout starts from the snapshot with reset
+    /// solver state, so the results do not depend on the number of threads.
+    fn run_all(&self, snap: &Snapshot, spec: &PredictionSpec, candidates: &[Candidate]) -> Vec<Rollout> {
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        let threads = self.threads.min(candidates.len()).max(1);
+        let next = AtomicUsize::new(0);
+        let work = |w: &mut Worker<'_>| {
+            let mut done = Vec::new();
+            loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(c) = candidates.get(i) else { break };
+                done.push((i, w.rollout(self, snap, spec, c)));
+            }
+            done
+        };
+        let chunks: Vec<Vec<(usize, Rollout)>> = if threads == 1 {
+            vec![work(&mut Worker::new(self))]
+        } else {
+            std::thread::scope(|s| {
+                let handles: Vec<_> = (0..threads).map(|_| s.spawn(|| work(&mut Worker::new(self)))).collect();
+                handles.into_iter().map(|h| h.join().unwrap_or_default()).collect()
+            })
+        };
+        let mut results: Vec<Option<Rollout>> = vec![None; candidates.len()];
+        for (i, r) in chunks.into_iter().flatten() {
+            results[i] = Some(r);
+        }
+        results.into_iter().map(Option::unwrap_or_default).collect()
+    }
+}
+
+impl Default for Rollout {
+    fn default() -> Self {
+        Rollout {
+            reached: false,
+            time_to_goal_s: None,
+            final_error_m: f64::INFINITY,
+            min_distance_m: Vec::new(),
+            min_operator_distance_m: f64::INFINITY,
+            final_distance_m: Vec::new(),
+            max_eta: Vec::new(),
+            contacts: Vec::new(),
+            joint_limit_violation_rad: 0.0,
+            qp_failures: 0,
+            steps: 0,
+            stalled: false,
+            trajectory_hash: 0,
+        }
+    }
+}
+
+/// Speakable name of a body or geom ("upper_arm" → "upper arm").
+fn speak(name: &str) -> String {
+    name.replace('_', " ")
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct Candidate {
+    clearance_m: Vec<f64>,
+    speed_scale: f64,
+    relax: Relaxation,
+}
+
+/// One worker's mutable state: its own MuJoCo data, controller and solver.
+struct Worker<'m> {
+    data: MjData<&'m MjModel>,
+    ctl: CbfController,
+    solver: Box<dyn QpSolver>,
+    obstacles: Vec<Obstacle>,
+}
+
+impl<'m> Worker<'m> {
+    fn new(p: &'m Predictor) -> Self {
+        let solver: Box<dyn QpSolver> = match p.solver {
+            SolverKind::ActiveSet => Box::new(ActiveSetSolver::new(32, 256)),
+            SolverKind::Clarabel => Box::new(ClarabelSolver::new()),
+        };
+        Worker {
+            data: MjData::new(&p.twin.model),
+            ctl: p.template.clone(),
+            solver,
+            obstacles: Vec::with_capacity(p.cfg.obstacles.len() + 1),
+        }
+    }
+
+    fn rollout(&mut self, p: &Predictor, snap: &Snapshot, spec: &PredictionSpec, c: &Candidate) -> Rollout {
+        let twin = &p.twin;
+        let cfg = &p.cfg;
+        let dt = cfg.cbf.dt_s;
+        // Copy the snapshot into this worker's data.
+        self.data.reset();
+        for i in 0..6 {
+            self.data.qpos_mut()[twin.qpos_adr[i]] = snap.q_rad[i];
+            self.data.qvel_mut()[twin.dof_adr[i]] = snap.qd_radps[i];
+        }
+        let body = |name: &str| snap.bodies.iter().find(|b| b.name == name);
+        let mocap_of = |name: &str| twin.mocap.iter().find(|(n, _)| n == name).map(|(_, m)| *m);
+        for b in &snap.bodies {
+            if let Some(m) = mocap_of(&b.name) {
+                self.data.mocap_pos_mut()[m] = b.position_m;
+                self.data.mocap_quat_mut()[m] = b.quaternion_wxyz;
+            }
+        }
+        self.data.forward();
+        self.ctl.set_previous_command(&Vector6::from_row_slice(&snap.qd_radps));
+        // Every rollout starts like a fresh solver, whichever worker runs it.
+        self.solver.reset();
+
+        let n_obj = cfg.obstacles.len();
+        let mut r = Rollout {
+            min_distance_m: vec![f64::INFINITY; n_obj],
+            final_distance_m: vec![f64::INFINITY; n_obj],
+            max_eta: vec![0.0; n_obj],
+            trajectory_hash: 0xcbf2_9ce4_8422_2325,
+            ..Rollout::default()
+        };
+        let task = TaskSpec { goal_world_m: Some(Point3::from(spec.goal_m)), speed_scale: c.speed_scale };
+        let steps = (spec.horizon_s / dt).round() as usize;
+        let window = (p.stall_window_s / dt).round() as usize;
+        let mut window_start_error = f64::INFINITY;
+        let tracked: Vec<(&BodyState, usize)> = std::iter::once(&cfg.operator.body)
+            .chain(cfg.obstacles.iter().map(|o| &o.body))
+            .filter_map(|n| body(n).and_then(|b| mocap_of(n).map(|m| (b, m))))
+            .collect();
+        for k in 0..steps {
+            let t = k as f64 * dt;
+            // Obstacles extrapolated along their tracked velocities.
+            self.obstacles.clear();
+            for (i, (b, m)) in tracked.iter().enumerate() {
+                let pos = Point3::from(b.position_m) + Vector3::from(b.velocity_mps) * t;
+                self.data.mocap_pos_mut()[*m] = pos.into();
+                let q = b.quaternion_wxyz;
+                let rot = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
+                let vel = Vector3::from(b.velocity_mps);
+                if i == 0 {
+                    self.obstacles.push(Obstacle {
+                        id: 0,
+                        kind: ObstacleKind::Operator,
+                        shape: hrc_cbf::Shape::Sphere { center: pos, radius_m: cfg.operator.radius_m },
+                        velocity_mps: vel,
+                        clearance_m: cfg.operator.separation_m,
+                        relaxable: false,
+                    });
+                } else {
+                    let o = &cfg.obstacles[i - 1];
+                    self.obstacles.push(Obstacle {
+                        id: i as i16,
+                        kind: ObstacleKind::Object,
+                        shape: o.shape.at(pos, rot),
+                        velocity_mps: vel,
+                        clearance_m: c.clearance_m[i - 1],
+                        relaxable: o.relaxable,
+                    });
+                }
+            }
+            let q = Vector6::from_fn(|i, _| self.data.qpos()[twin.qpos_adr[i]]);
+            for v in q.iter() {
+                r.trajectory_hash = (r.trajectory_hash ^ v.to_bits()).wrapping_mul(0x0100_0000_01b3);
+            }
+            let out = self.ctl.step(&q, &task, &self.obstacles, c.relax, self.solver.as_mut());
+            if !out.status.is_solved() {
+                r.qp_failures += 1;
+            }
+            r.final_distance_m.fill(f64::INFINITY);
+            for row in self.ctl.rows() {
+                match row.kind {
+                    RowKind::Obstacle if row.body >= 1 => {
+                        let j = row.body as usize - 1;
+                        r.min_distance_m[j] = r.min_distance_m[j].min(row.distance_m);
+                        r.final_distance_m[j] = r.final_distance_m[j].min(row.distance_m);
+                    }
+                    RowKind::Operator => r.min_operator_distance_m = r.min_operator_distance_m.min(row.distance_m),
+                    _ => {}
+                }
+            }
+            for (j, e) in self.ctl.eta().iter().enumerate().skip(1).take(n_obj) {
+                r.max_eta[j - 1] = r.max_eta[j - 1].max(*e);
+            }
+            for i in 0..6 {
+                let over = (self.ctl.model().q_min_rad[i] - q[i]).max(q[i] - self.ctl.model().q_max_rad[i]);
+                r.joint_limit_violation_rad = r.joint_limit_violation_rad.max(over.max(0.0));
+            }
+            r.final_error_m = out.task_error_m;
+            r.steps = k + 1;
+            if out.task_error_m <= spec.tolerance_m {
+                r.reached = true;
+                r.time_to_goal_s = Some(t);
+                break;
+            }
+            if k % window == 0 {
+                if window_start_error - out.task_error_m < cfg.watchdog.stall_progress_m && k > 0 {
+                    r.stalled = true;
+                    break;
+                }
+                window_start_error = out.task_error_m;
+            }
+            for i in 0..6 {
+                self.data.ctrl_mut()[twin.actuator[i]] = out.qd_radps[i];
+            }
+            self.data.step();
+            for con in self.data.contact() {
+                let [g1, g2] = [con.geom[0] as usize, con.geom[1] as usize];
+                let (arm, other) = match (twin.geom_is_arm[g1], twin.geom_is_arm[g2]) {
+                    (true, false) => (g1, g2),
+                    (false, true) => (g2, g1),
+                    _ => continue,
+                };
+                let pair = (twin.geom_names[arm].clone(), twin.geom_names[other].clone());
+                if !r.contacts.iter().any(|(a, o, _)| (a, o) == (&pair.0, &pair.1)) {
+                    r.contacts.push((pair.0, pair.1, t + dt));
+                }
+            }
+            if !r.contacts.is_empty() {
+                break;
+            }
+        }
+        r
+    }
+}

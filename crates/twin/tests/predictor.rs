@@ -1,0 +1,165 @@
+//! The prediction module on the shipped scenarios: verdicts, reasons, verified
+//! alternatives, contacts the CBF alone misses, determinism across thread counts, and
+//! bad input.
+
+use std::path::{Path, PathBuf};
+
+use hrc_control::{CellConfig, HOME_Q_RAD, ur10e_model};
+use hrc_twin::predictor::{PredictError, Predictor, Reason, SolverKind};
+use hrc_twin::scenario::Scenario;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn scenario(name: &str) -> Scenario {
+    let text = std::fs::read_to_string(root().join("scenarios").join(name)).expect("scenario file");
+    Scenario::from_toml(&text, name).expect("valid scenario")
+}
+
+fn predictor(sc: &Scenario, threads: usize) -> Predictor {
+    let mut cfg = CellConfig::default_cell().expect("valid");
+    sc.apply_overrides(&mut cfg);
+    Predictor::new(
+        &root().join("models/mjcf/scene.xml"),
+        cfg,
+        ur10e_model().expect("urdf"),
+        threads,
+        SolverKind::ActiveSet,
+    )
+    .expect("predictor")
+}
+
+#[test]
+fn a_free_path_is_feasible() {
+    let sc = scenario("free_path.toml");
+    let p = predictor(&sc, 2);
+    let (snap, spec) = sc.to_request(&p, HOME_Q_RAD).expect("request");
+    let out = p.predict(&snap, &spec).expect("prediction");
+    assert!(out.feasible, "{}", out.reason_text);
+    assert_eq!(out.reason, Reason::None);
+    let t = out.rollout.time_to_goal_s.expect("reached");
+    assert!(t > 0.5 && t < spec.horizon_s, "{t}");
+    assert!(out.rollout.contacts.is_empty());
+    assert!(out.alternatives.is_empty());
+}
+
+#[test]
+fn a_blocked_place_gets_verified_alternatives() {
+    let sc = scenario("paper_turtlebot_blocks_place.toml");
+    let p = predictor(&sc, 2);
+    let (snap, spec) = sc.to_request(&p, HOME_Q_RAD).expect("request");
+    let out = p.predict(&snap, &spec).expect("prediction");
+    assert!(!out.feasible);
+    assert_eq!(out.reason, Reason::NotConverged);
+    assert!(out.reason_text.contains("20 centimetres from the turtlebot"), "{}", out.reason_text);
+    assert!(out.rollout.min_distance_m[0] > 0.19, "the nominal run keeps its clearance");
+    assert!(out.alternatives.len() >= 4, "{} alternatives", out.alternatives.len());
+    let floor = p.config().obstacles[0].min_clearance_m;
+    for a in &out.alternatives {
+        assert!(a.feasible && a.rollout.reached && a.rollout.contacts.is_empty());
+        // Verified with the relaxed value as a hard limit: never closer than it (1 cm tolerance).
+        assert!(a.rollout.min_distance_m[0] >= a.clearance_m[0] - 0.01, "{a:?}");
+        assert!(a.clearance_m[0] >= floor && a.clearance_m[0] < spec.clearance_m[0]);
+        assert!(
+            a.explanation.starts_with("I can do it if I keep") && a.explanation.ends_with("Shall I?"),
+            "{}",
+            a.explanation
+        );
+    }
+    // Ranked by the size of the relaxation: the first keeps the most clearance at full speed.
+    let first = &out.alternatives[0];
+    assert!(out.alternatives.iter().all(|a| a.clearance_m[0] <= first.clearance_m[0] + 1e-12));
+    assert_eq!(first.speed_scale, 1.0);
+    println!("spoken: {}", first.explanation);
+}
+
+#[test]
+fn a_link_only_collision_is_found_by_the_twin() {
+    // The controller guards the tool only (the paper's formulation): the tool keeps its
+    // clearance, the forearm would still hit the TurtleBot. MuJoCo's contacts catch it.
+    let sc = scenario("link_only_collision.toml");
+    let p = predictor(&sc, 1);
+    let (snap, spec) = sc.to_request(&p, HOME_Q_RAD).expect("request");
+    let out = p.predict(&snap, &spec).expect("prediction");
+    assert!(!out.feasible);
+    assert_eq!(out.reason, Reason::Contact, "{}", out.reason_text);
+    let (arm, other, _) = &out.rollout.contacts[0];
+    assert_ne!(arm, "tool", "a link, not the tool, touches");
+    assert_eq!(other, "turtlebot");
+    assert!(out.reason_text.contains("turtlebot"), "{}", out.reason_text);
+}
+
+#[test]
+fn a_moving_obstacle_is_extrapolated() {
+    let sc = scenario("moving_obstacle.toml");
+    let p = predictor(&sc, 2);
+    let (snap, spec) = sc.to_request(&p, HOME_Q_RAD).expect("request");
+    let moving = p.predict(&snap, &spec).expect("prediction");
+    // The same scene with the TurtleBot standing still where it starts is feasible:
+    // the verdict comes from where it is going.
+    let mut still = snap.clone();
+    still.bodies.iter_mut().for_each(|b| b.velocity_mps = [0.0; 3]);
+    let standing = p.predict(&still, &spec).expect("prediction");
+    assert!(standing.feasible, "{} {:?}", standing.reason_text, standing.rollout);
+    assert!(!moving.feasible, "the TurtleBot drives onto the pick location");
+    assert!(moving.reason_text.contains("turtlebot"), "{}", moving.reason_text);
+}
+
+#[test]
+fn the_same_snapshot_gives_the_same_answer_with_one_or_two_threads() {
+    let sc = scenario("paper_turtlebot_blocks_place.toml");
+    let one = predictor(&sc, 1);
+    let two = predictor(&sc, 2);
+    let (snap, spec) = sc.to_request(&one, HOME_Q_RAD).expect("request");
+    let a = one.predict(&snap, &spec).expect("prediction");
+    let b = two.predict(&snap, &spec).expect("prediction");
+    let c = two.predict(&snap, &spec).expect("prediction");
+    for other in [&b, &c] {
+        assert_eq!(a.rollout, other.rollout, "nominal rollouts are identical, trajectory hash included");
+        assert_eq!(a.alternatives, other.alternatives);
+        assert_eq!(a.reason_text, other.reason_text);
+    }
+    assert_ne!(a.rollout.trajectory_hash, 0);
+}
+
+#[test]
+fn bad_input_is_an_error_never_a_verdict() {
+    let sc = scenario("free_path.toml");
+    let p = predictor(&sc, 1);
+    let (snap, spec) = sc.to_request(&p, HOME_Q_RAD).expect("request");
+    let mut nan = snap.clone();
+    nan.q_rad[2] = f64::NAN;
+    assert!(matches!(p.predict(&nan, &spec), Err(PredictError::NonFinite(_))));
+    let mut nan_body = snap.clone();
+    nan_body.bodies[0].velocity_mps[0] = f64::INFINITY;
+    assert!(matches!(p.predict(&nan_body, &spec), Err(PredictError::NonFinite(_))));
+    for h in [0.0, -1.0, f64::NAN, 1e6] {
+        let mut s = spec.clone();
+        s.horizon_s = h;
+        assert!(matches!(p.predict(&snap, &s), Err(PredictError::Horizon(_))), "{h}");
+    }
+    let mut unknown = snap.clone();
+    unknown.bodies[0].name = "forklift".into();
+    assert!(matches!(p.predict(&unknown, &spec), Err(PredictError::UnknownBody(n)) if n == "forklift"));
+    let mut missing = snap.clone();
+    missing.bodies.retain(|b| b.name != "operator_hand");
+    assert!(matches!(p.predict(&missing, &spec), Err(PredictError::MissingBody(n)) if n == "operator_hand"));
+    let mut far = spec.clone();
+    far.goal_m = [-3.0, 0.0, 0.1];
+    assert!(matches!(p.predict(&snap, &far), Err(PredictError::GoalOutsideWorkspace(_))));
+    let mut too_close = spec.clone();
+    too_close.clearance_m[0] = 0.01;
+    assert!(matches!(p.predict(&snap, &too_close), Err(PredictError::Range { field: "clearance_m", .. })));
+    // Unreachable (but inside the workspace box): an infeasible verdict with that reason.
+    let mut unreachable = spec.clone();
+    unreachable.goal_m = [0.40, 0.90, 1.25];
+    let out = p.predict(&snap, &unreachable).expect("a verdict");
+    assert!(!out.feasible);
+    assert!(out.reason_text.contains("cannot reach the goal"), "{}", out.reason_text);
+    // Scenario errors.
+    let e = Scenario::from_toml("name = \"x\"\n[task]\ngoal_site = \"nowhere\"\ntolerance_m = 0.01\nspeed_scale = 1.0\n[prediction]\nhorizon_s = 5.0\nallow_relaxation = false\nmax_alternatives = 0\n[[bodies]]\nname = \"turtlebot\"\nposition_m = [0.0, 0.0, 0.0]\n", "t.toml")
+        .expect("parses");
+    assert!(e.to_request(&p, HOME_Q_RAD).expect_err("unknown site").message.contains("nowhere"));
+    assert!(Scenario::from_toml("name = \"x\"\nbogus = 1\n", "t.toml").is_err());
+}

@@ -1,0 +1,102 @@
+//! `hrc predict --scenario FILE [--json]`: the prediction module offline, from a scenario
+//! file: the verdict, its reason, and verified alternatives.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use hrc_control::{HOME_Q_RAD, ur10e_model};
+use hrc_twin::predictor::{Prediction, Predictor, Reason, SolverKind};
+use hrc_twin::scenario::Scenario;
+use serde_json::json;
+
+use crate::nodes::{SolverChoice, default_scene, load_config};
+
+#[derive(Debug, clap::Args)]
+pub struct PredictArgs {
+    /// Scenario file (see scenarios/).
+    #[arg(long, value_name = "FILE")]
+    scenario: PathBuf,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+    /// Worker threads for the candidates.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// QP solver of the rollouts.
+    #[arg(long, value_enum, default_value_t = SolverChoice::ActiveSet)]
+    solver: SolverChoice,
+    /// Cell configuration (default: the embedded config/cell.toml).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+}
+
+fn reason_name(r: Reason) -> &'static str {
+    match r {
+        Reason::None => "none",
+        Reason::NotConverged => "task_not_converged",
+        Reason::LimitViolated => "limit_violated",
+        Reason::Contact => "contact",
+        Reason::QpInfeasible => "qp_infeasible",
+    }
+}
+
+/// The JSON form of a prediction (`d_min_m` is the clearance to the first relaxable object).
+pub fn to_json(p: &Prediction, relaxable: usize) -> serde_json::Value {
+    let min = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+    let num = |v: f64| if v.is_finite() { json!(v) } else { serde_json::Value::Null };
+    json!({
+        "feasible": p.feasible,
+        "reason": reason_name(p.reason),
+        "reason_text": p.reason_text,
+        "time_to_goal_s": p.rollout.time_to_goal_s,
+        "final_error_m": num(p.rollout.final_error_m),
+        "min_clearance_m": num(min(&p.rollout.min_distance_m)),
+        "min_operator_distance_m": num(p.rollout.min_operator_distance_m),
+        "contacts": p.rollout.contacts.iter().map(|(a, o, t)| json!({"robot": a, "other": o, "time_s": t})).collect::<Vec<_>>(),
+        "alternatives": p.alternatives.iter().map(|a| json!({
+            "relaxations": { "d_min_m": a.clearance_m.get(relaxable).copied(), "speed_scale": a.speed_scale },
+            "feasible": a.feasible,
+            "time_to_goal_s": a.rollout.time_to_goal_s,
+            "min_clearance_m": num(min(&a.rollout.min_distance_m)),
+            "explanation": a.explanation,
+        })).collect::<Vec<_>>(),
+        "candidates_tried": p.candidates_tried,
+        "wall_time_ms": p.wall_time_ms,
+    })
+}
+
+pub fn run(args: &PredictArgs) -> anyhow::Result<()> {
+    let text =
+        std::fs::read_to_string(&args.scenario).with_context(|| format!("cannot read {}", args.scenario.display()))?;
+    let scenario = Scenario::from_toml(&text, &args.scenario.display().to_string())?;
+    let mut cfg = load_config(args.config.as_ref())?;
+    scenario.apply_overrides(&mut cfg);
+    let solver = match args.solver {
+        SolverChoice::ActiveSet => SolverKind::ActiveSet,
+        SolverChoice::Clarabel => SolverKind::Clarabel,
+    };
+    let relaxable = cfg.obstacles.iter().position(|o| o.relaxable).unwrap_or(0);
+    let predictor = Predictor::new(&default_scene(), cfg, ur10e_model()?, args.threads, solver)?;
+    let (snapshot, spec) = scenario.to_request(&predictor, HOME_Q_RAD)?;
+    let p = predictor.predict(&snapshot, &spec)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&to_json(&p, relaxable))?);
+        return Ok(());
+    }
+    println!("scenario   {}", scenario.name);
+    if p.feasible {
+        println!("verdict    feasible: reaches the goal in {:.2} s", p.rollout.time_to_goal_s.unwrap_or(f64::NAN));
+    } else {
+        println!("verdict    infeasible ({}): {}", reason_name(p.reason), p.reason_text);
+    }
+    let min = p.rollout.min_distance_m.iter().copied().fold(f64::INFINITY, f64::min);
+    println!("clearance  {min:.3} m to objects, {:.3} m to the operator", p.rollout.min_operator_distance_m);
+    for (i, a) in p.alternatives.iter().enumerate() {
+        println!("option {}   {}", i + 1, a.explanation);
+    }
+    if !p.feasible && p.alternatives.is_empty() && spec.allow_relaxation {
+        println!("options    none of {} verified", p.candidates_tried);
+    }
+    println!("time       {:.1} ms ({} threads)", p.wall_time_ms, args.threads);
+    Ok(())
+}
