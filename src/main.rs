@@ -2,6 +2,7 @@
 //! every subcommand lives in its own module.
 
 mod buscheck;
+mod fidelity;
 mod logs;
 mod nodes;
 mod predict;
@@ -40,6 +41,12 @@ enum Command {
     /// Predict a task in the MuJoCo twin from a scenario file: verdict, reason and
     /// verified relaxed alternatives.
     Predict(predict::PredictArgs),
+    /// Measure the twin against the simulated robot: random scenes predicted by the twin
+    /// and executed by the live controller on a mismatched plant; verdict agreement and
+    /// errors of completion time and clearance.
+    Fidelity(fidelity::FidelityArgs),
+    /// Run the twin node: kept in sync from the bus, answers prediction requests.
+    Twin(predict::TwinArgs),
     /// Move the simulated UR10e to a goal with the live controller, both on one bus (the
     /// control layer end to end on the embedded default cell); exits 2 if not reached.
     Reach(reach::ReachArgs),
@@ -58,6 +65,8 @@ fn main() {
         Command::Log(cmd) => logs::run(cli.lcm_url.as_deref(), &cmd),
         Command::BusCheck(args) => buscheck::run(cli.lcm_url.as_deref(), &args),
         Command::Predict(args) => predict::run(&args),
+        Command::Fidelity(args) => fidelity::run(&args),
+        Command::Twin(args) => predict::run_twin_node(cli.lcm_url.as_deref(), &args),
         Command::Reach(args) => reach::run(cli.lcm_url.as_deref(), &args),
         Command::Controller(args) => nodes::run_controller(cli.lcm_url.as_deref(), &args),
         Command::Sim(args) => nodes::run_sim_node(cli.lcm_url.as_deref(), &args),

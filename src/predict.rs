@@ -100,3 +100,36 @@ pub fn run(args: &PredictArgs) -> anyhow::Result<()> {
     println!("time       {:.1} ms ({} threads)", p.wall_time_ms, args.threads);
     Ok(())
 }
+
+#[derive(Debug, clap::Args)]
+pub struct TwinArgs {
+    /// Worker threads for the candidates.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// QP solver of the rollouts.
+    #[arg(long, value_enum, default_value_t = SolverChoice::ActiveSet)]
+    solver: SolverChoice,
+    /// Cell configuration (default: the embedded config/cell.toml).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+}
+
+pub fn run_twin_node(lcm_url: Option<&str>, args: &TwinArgs) -> anyhow::Result<()> {
+    let cfg = load_config(args.config.as_ref())?;
+    let solver = match args.solver {
+        SolverChoice::ActiveSet => SolverKind::ActiveSet,
+        SolverChoice::Clarabel => SolverKind::Clarabel,
+    };
+    let predictor = Predictor::new(&default_scene(), cfg, ur10e_model()?, args.threads, solver)?;
+    let lcm = hrc_bus::Lcm::new(lcm_url)?;
+    eprintln!(
+        "twin: answering {} on {} ({} threads)",
+        hrc_msgs::channels::PREDICTION_REQUEST,
+        hrc_msgs::channels::PREDICTION_RESULT,
+        args.threads
+    );
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let stats = hrc_twin::twin_node::run_twin(&lcm, &predictor, &stop)?;
+    eprintln!("twin stopped: {stats:?}");
+    Ok(())
+}

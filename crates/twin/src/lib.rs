@@ -3,12 +3,17 @@
 //!
 //! - [`check_mujoco`], [`Model`]: the linked MuJoCo and MJCF loading;
 //! - [`plant`]: the simulated robot (a separate MuJoCo instance with latency, noise and
-//!   model mismatch) that offline runs use instead of the real UR10e.
+//!   model mismatch) that offline runs use instead of the real UR10e;
+//! - [`predictor`]: the prediction module (rollouts of the live CBF-QP, contacts,
+//!   verified relaxed alternatives), [`scenario`] its input files;
+//! - [`twin_node`]: the twin kept in sync from the bus, answering prediction requests;
+//! - [`sim_node`]: the simulated robot on the bus.
 
 pub mod plant;
 pub mod predictor;
 pub mod scenario;
 pub mod sim_node;
+pub mod twin_node;
 
 use std::path::Path;
 

@@ -1,0 +1,332 @@
+//! The twin on the bus: kept in sync from UR10e states and mocap frames, it answers
+//! prediction requests with prediction results.
+//!
+//! [`TwinSync`] holds the newest joint state and, per configured rigid body (mapped to
+//! scene bodies by name), the newest pose and a velocity estimated from the stream, with
+//! their ages. A request is answered from a copy of that state ([`TwinSync::snapshot`]):
+//! the synchronised state itself is never stepped. A request while the state is stale is
+//! answered "infeasible: stale twin", never predicted from old data.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use hrc_bus::{Lcm, now_utime};
+use hrc_control::{CellConfig, task_from_msg};
+use hrc_msgs::{channels, hrc};
+
+use crate::TwinError;
+use crate::predictor::{BodyState, PredictError, Prediction, PredictionSpec, Predictor, Reason, Snapshot};
+
+#[derive(Debug, Clone)]
+struct TrackedBody {
+    name: String,
+    utime: Option<i64>,
+    position_m: [f64; 3],
+    quaternion_wxyz: [f64; 4],
+    velocity_mps: [f64; 3],
+}
+
+/// The twin's synchronised view of the cell.
+#[derive(Debug, Clone)]
+pub struct TwinSync {
+    state_utime: Option<i64>,
+    q_rad: [f64; 6],
+    qd_radps: [f64; 6],
+    bodies: Vec<TrackedBody>,
+    max_state_age_s: f64,
+    max_body_age_s: Vec<f64>,
+}
+
+impl TwinSync {
+    /// Tracks the operator and every configured object of `cfg`.
+    pub fn new(cfg: &CellConfig) -> Self {
+        let names: Vec<String> =
+            std::iter::once(cfg.operator.body.clone()).chain(cfg.obstacles.iter().map(|o| o.body.clone())).collect();
+        let ages = std::iter::once(cfg.operator.max_age_s).chain(cfg.obstacles.iter().map(|o| o.max_age_s)).collect();
+        TwinSync {
+            state_utime: None,
+            q_rad: [0.0; 6],
+            qd_radps: [0.0; 6],
+            bodies: names
+                .into_iter()
+                .map(|name| TrackedBody {
+                    name,
+                    utime: None,
+                    position_m: [0.0; 3],
+                    quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+                    velocity_mps: [0.0; 3],
+                })
+                .collect(),
+            max_state_age_s: f64::from(cfg.watchdog.state_timeout_periods) * cfg.cbf.dt_s * 10.0,
+            max_body_age_s: ages,
+        }
+    }
+
+    /// Takes a UR10e state (ignored if not finite).
+    pub fn on_state(&mut self, s: &hrc::Ur10eState, now_utime: i64) {
+        if s.q_rad.iter().chain(s.qd_radps.iter()).all(|v| v.is_finite()) {
+            self.q_rad = s.q_rad;
+            self.qd_radps = s.qd_radps;
+            self.state_utime = Some(now_utime);
+        }
+    }
+
+    /// Takes a mocap frame: bodies by name, velocity from successive positions
+    /// (low-passed, time constant 25 ms). Lost or non-finite bodies are not updated.
+    pub fn on_mocap(&mut self, f: &hrc::MocapFrame, now_utime: i64) {
+        for b in &f.bodies {
+            let Some(t) = self.bodies.iter_mut().find(|t| t.name == b.name) else { continue };
+            let finite = b.position_m.iter().chain(b.quaternion_wxyz.iter()).all(|v| v.is_finite());
+            if !finite || !b.tracking_valid {
+                continue;
+            }
+            if let Some(prev) = t.utime {
+                let dt = (now_utime - prev) as f64 * 1e-6;
+                if dt > 1e-4 {
+                    let a = (dt / 0.025).min(1.0);
+                    for i in 0..3 {
+                        let raw = (b.position_m[i] - t.position_m[i]) / dt;
+                        t.velocity_mps[i] += (raw - t.velocity_mps[i]) * a;
+                    }
+                }
+            }
+            t.position_m = b.position_m;
+            t.quaternion_wxyz = b.quaternion_wxyz;
+            t.utime = Some(now_utime);
+        }
+    }
+
+    /// Age of the newest state, s (∞ before the first).
+    pub fn state_age_s(&self, now_utime: i64) -> f64 {
+        self.state_utime.map_or(f64::INFINITY, |t| (now_utime - t) as f64 * 1e-6)
+    }
+
+    /// Age of a tracked body's newest pose, s (∞ if never seen or unknown).
+    pub fn body_age_s(&self, name: &str, now_utime: i64) -> f64 {
+        self.bodies
+            .iter()
+            .find(|b| b.name == name)
+            .and_then(|b| b.utime)
+            .map_or(f64::INFINITY, |t| (now_utime - t) as f64 * 1e-6)
+    }
+
+    /// What is stale now, or `None` if the twin is in sync.
+    pub fn staleness(&self, now_utime: i64) -> Option<String> {
+        let age = self.state_age_s(now_utime);
+        if age > self.max_state_age_s {
+            return Some(if age.is_finite() {
+                format!("the robot state is {:.0} ms old", age * 1e3)
+            } else {
+                "no robot state has arrived".to_owned()
+            });
+        }
+        for (b, max) in self.bodies.iter().zip(&self.max_body_age_s) {
+            let age = self.body_age_s(&b.name, now_utime);
+            if age > *max {
+                return Some(if age.is_finite() {
+                    format!("the position of the {} is {:.0} ms old", b.name.replace('_', " "), age * 1e3)
+                } else {
+                    format!("the {} has not been tracked yet", b.name.replace('_', " "))
+                });
+            }
+        }
+        None
+    }
+
+    /// A copy of the synchronised state to predict from.
+    pub fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            q_rad: self.q_rad,
+            qd_radps: self.qd_radps,
+            bodies: self
+                .bodies
+                .iter()
+                .map(|b| BodyState {
+                    name: b.name.clone(),
+                    position_m: b.position_m,
+                    quaternion_wxyz: b.quaternion_wxyz,
+                    velocity_mps: b.velocity_mps,
+                })
+                .collect(),
+        }
+    }
+}
+
+fn reason_code(r: Reason) -> i8 {
+    match r {
+        Reason::None => hrc::PredictionResult::REASON_NONE,
+        Reason::NotConverged => hrc::PredictionResult::REASON_TASK_NOT_CONVERGED,
+        Reason::LimitViolated => hrc::PredictionResult::REASON_LIMIT_VIOLATED,
+        Reason::Contact => hrc::PredictionResult::REASON_CONTACT,
+        Reason::QpInfeasible => hrc::PredictionResult::REASON_QP_INFEASIBLE,
+    }
+}
+
+/// The wire form of a prediction.
+pub fn result_msg(request_id: i64, p: &Prediction, cfg: &CellConfig) -> hrc::PredictionResult {
+    let min = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+    let limits = |clearance: &[f64], speed: f64| -> Vec<hrc::LimitSetting> {
+        cfg.obstacles
+            .iter()
+            .zip(clearance)
+            .map(|(o, c)| hrc::LimitSetting {
+                name: format!("clearance:{}", o.body),
+                relaxable: o.relaxable,
+                relaxed: *c < o.clearance_m,
+                nominal: o.clearance_m,
+                value: *c,
+            })
+            .chain(std::iter::once(hrc::LimitSetting {
+                name: "speed_scale".into(),
+                relaxable: true,
+                relaxed: speed < 1.0,
+                nominal: 1.0,
+                value: speed,
+            }))
+            .collect()
+    };
+    let alternatives: Vec<hrc::Alternative> = p
+        .alternatives
+        .iter()
+        .take(i8::MAX as usize)
+        .map(|a| {
+            let l = limits(&a.clearance_m, a.speed_scale);
+            hrc::Alternative {
+                d_min_m: a.clearance_m.iter().copied().fold(f64::INFINITY, f64::min).min(1e3),
+                speed_scale: a.speed_scale,
+                feasible: a.feasible,
+                time_to_goal_s: a.rollout.time_to_goal_s.unwrap_or(-1.0),
+                min_clearance_m: min(&a.rollout.min_distance_m).min(1e3),
+                explanation: a.explanation.clone(),
+                num_limits: l.len() as i16,
+                limits: l,
+            }
+        })
+        .collect();
+    let contacts: Vec<String> =
+        p.rollout.contacts.iter().take(i16::MAX as usize).map(|(a, o, _)| format!("{a}|{o}")).collect();
+    hrc::PredictionResult {
+        utime: now_utime(),
+        request_id,
+        feasible: p.feasible,
+        reason_code: reason_code(p.reason),
+        reason: p.reason_text.clone(),
+        time_to_goal_s: p.rollout.time_to_goal_s.unwrap_or(-1.0),
+        min_clearance_m: min(&p.rollout.min_distance_m).min(1e3),
+        num_contacts: contacts.len() as i16,
+        contacts,
+        num_alternatives: alternatives.len() as i8,
+        alternatives,
+        wall_time_ms: p.wall_time_ms,
+    }
+}
+
+fn refusal(request_id: i64, code: i8, reason: String) -> hrc::PredictionResult {
+    hrc::PredictionResult {
+        utime: now_utime(),
+        request_id,
+        feasible: false,
+        reason_code: code,
+        reason,
+        time_to_goal_s: -1.0,
+        min_clearance_m: -1.0,
+        ..Default::default()
+    }
+}
+
+/// Answers one request from the synchronised state.
+pub fn answer(
+    predictor: &Predictor,
+    sync: &TwinSync,
+    req: &hrc::PredictionRequest,
+    now_utime: i64,
+) -> hrc::PredictionResult {
+    let cfg = predictor.config();
+    if let Some(why) = sync.staleness(now_utime) {
+        return refusal(
+            req.request_id,
+            hrc::PredictionResult::REASON_STALE_TWIN,
+            format!("I cannot check that now: {why}."),
+        );
+    }
+    let task = match task_from_msg(cfg, &req.task) {
+        Ok(t) => t,
+        Err(e) => {
+            return refusal(
+                req.request_id,
+                hrc::PredictionResult::REASON_INVALID_REQUEST,
+                format!("I cannot do that: {}.", e.reason),
+            );
+        }
+    };
+    let Some(goal) = task.goal_world_m else {
+        return refusal(
+            req.request_id,
+            hrc::PredictionResult::REASON_INVALID_REQUEST,
+            "There is no goal to check.".into(),
+        );
+    };
+    let spec = PredictionSpec {
+        goal_m: goal.into(),
+        tolerance_m: task.tolerance_m,
+        speed_scale: task.speed_scale,
+        clearance_m: task.clearance_m.clone(),
+        horizon_s: req.horizon_s,
+        allow_relaxation: req.allow_relaxation,
+        max_alternatives: usize::try_from(req.max_alternatives).unwrap_or(0),
+    };
+    match predictor.predict(&sync.snapshot(), &spec) {
+        Ok(p) => result_msg(req.request_id, &p, cfg),
+        Err(e @ PredictError::NonFinite(_)) => {
+            refusal(req.request_id, hrc::PredictionResult::REASON_STALE_TWIN, format!("I cannot check that: {e}."))
+        }
+        Err(e) => {
+            refusal(req.request_id, hrc::PredictionResult::REASON_INVALID_REQUEST, format!("I cannot check that: {e}."))
+        }
+    }
+}
+
+/// Counters of a twin node run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TwinStats {
+    /// Requests answered.
+    pub requests: u64,
+    /// Of which refused (stale twin or invalid request).
+    pub refused: u64,
+}
+
+/// Runs the twin node on `lcm` until `stop`.
+pub fn run_twin(lcm: &Lcm, predictor: &Predictor, stop: &AtomicBool) -> Result<TwinStats, TwinError> {
+    let bus = |e: hrc_bus::BusError| TwinError::Bus(e.to_string());
+    let states = lcm.subscribe::<hrc::Ur10eState>(channels::UR10E_STATE, 16).map_err(bus)?;
+    let mocap = lcm.subscribe::<hrc::MocapFrame>(channels::MOCAP, 64).map_err(bus)?;
+    let requests = lcm.subscribe::<hrc::PredictionRequest>(channels::PREDICTION_REQUEST, 64).map_err(bus)?;
+    let mut sync = TwinSync::new(predictor.config());
+    let mut stats = TwinStats::default();
+    while !stop.load(Ordering::Relaxed) {
+        let req = requests.recv_timeout(Duration::from_millis(20)).map_err(bus)?;
+        let now = now_utime();
+        while let Some(s) = states.try_recv() {
+            if let Ok(s) = s {
+                sync.on_state(&s.msg, now);
+            }
+        }
+        while let Some(m) = mocap.try_recv() {
+            if let Ok(m) = m {
+                sync.on_mocap(&m.msg, now);
+            }
+        }
+        if let Some(Ok(r)) = req {
+            let result = answer(predictor, &sync, &r.msg, now);
+            stats.requests += 1;
+            if matches!(
+                result.reason_code,
+                hrc::PredictionResult::REASON_STALE_TWIN | hrc::PredictionResult::REASON_INVALID_REQUEST
+            ) {
+                stats.refused += 1;
+            }
+            lcm.publish(channels::PREDICTION_RESULT, &result).map_err(bus)?;
+        }
+    }
+    Ok(stats)
+}
