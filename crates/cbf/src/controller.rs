@@ -8,7 +8,7 @@
 //! | --- | --- | --- |
 //! | position task | `−ρ_p ‖x − x_goal‖²` | `∇h J u + δ ≥ −γ_p h` |
 //! | joint limit i | `ρ_l (q⁺−q)(q−q⁻)/(q⁺−q⁻)` | `h'(q_i) u_i ≥ −γ_l h` (hard) |
-//! | obstacle o, capsule c (closest axis point, and axis ends within 2 cm of it) | `ρ_s ((d + R)² − (D + R)²)` | `∇h J u + η_o ≥ −γ_s h − ∂h/∂t` |
+//! | obstacle o, capsule c (closest axis point, and the ends of the stretch within 3 mm of it) | `ρ_s ((d + R)² − (D + R)²)` | `∇h J u + η_o ≥ −γ_s h − ∂h/∂t` |
 //! | operator, capsule c | same, D = separation | hard, never relaxed |
 //! | plane k, capsule c | `n·p − r − offset` | `n J u ≥ −γ_w h` (hard) |
 //! | box | — | `max(−s q̇max, u⁻ − a Δt) ≤ u ≤ min(s q̇max, u⁻ + a Δt)` |
@@ -32,7 +32,7 @@ use nalgebra::{Matrix3x6, Point3, Vector3, Vector6};
 
 use hrc_kinematics::{DOF, KinematicsData, RobotModel};
 
-use crate::geometry::{Shape, segment_proximity};
+use crate::geometry::{Shape, flat_stretch, segment_proximity};
 use crate::qp::{CapacityError, Qp, QpSolver, QpStatus, dot};
 
 /// Weight of η relative to δ in the relaxation search.
@@ -491,17 +491,19 @@ impl CbfController {
                 let prox = segment_proximity(&cap.a, &cap.b, &o.shape);
                 let kind = if o.kind == ObstacleKind::Operator { RowKind::Operator } else { RowKind::Obstacle };
                 let slack = self.eta_var[k];
-                // The closest point of the capsule's axis, and also each end of the axis
-                // that is nearly as close: when the axis is (nearly) parallel to a face the
-                // closest point is not unique, and a rotation can bring either end closer
-                // while the chosen point stays put.
+                // The closest point of the capsule's axis, and also the two ends of the
+                // stretch of the axis that is nearly as close: when the axis is (nearly)
+                // parallel to a face the closest point is not unique, and a rotation can
+                // bring either end of that stretch closer while the chosen point stays put.
                 let mut points = [(prox.point, prox.distance_m, prox.normal); 3];
                 let mut count = 1;
-                for end in [cap.a, cap.b] {
-                    let (d_end, n_end) = o.shape.point_distance(&end);
-                    if d_end < prox.distance_m + 0.02 && (end - prox.point).norm() > 1e-6 {
-                        points[count] = (end, d_end, n_end);
-                        count += 1;
+                if let Some((lo, hi)) = flat_stretch(&cap.a, &cap.b, &o.shape, &prox, 0.003, 0.01) {
+                    for end in [lo, hi] {
+                        if (end - prox.point).norm() > 1e-6 {
+                            let (d_end, n_end) = o.shape.point_distance(&end);
+                            points[count] = (end, d_end, n_end);
+                            count += 1;
+                        }
                     }
                 }
                 for &(point, axis_distance, normal) in &points[..count] {

@@ -207,12 +207,86 @@ pub fn segment_proximity(a: &Point3<f64>, b: &Point3<f64>, shape: &Shape) -> Pro
     Proximity { distance_m: d, point: a + (b - a) * best, normal: rotation.transform_vector(&n_local) }
 }
 
+/// The ends of the stretch of the segment that is within `band_m` of its closest
+/// approach (the distance is convex along the segment, so that stretch is an interval).
+/// Returns `None` when the stretch is shorter than `min_len_m`: a unique closest point.
+///
+/// When the segment runs parallel to a face (or along a cylinder's side) the closest point
+/// is not unique, and tilting the segment brings one end of that stretch closer while the
+/// chosen point stays put; constraining both ends covers it.
+pub fn flat_stretch(
+    a: &Point3<f64>,
+    b: &Point3<f64>,
+    shape: &Shape,
+    closest: &Proximity,
+    band_m: f64,
+    min_len_m: f64,
+) -> Option<(Point3<f64>, Point3<f64>)> {
+    let (center, rotation) = match shape {
+        // The distance to a sphere's centre is strictly convex along a line: a unique
+        // closest point.
+        Shape::Sphere { .. } => return None,
+        Shape::Box { center, rotation, .. } | Shape::Cylinder { center, rotation, .. } => (center, rotation),
+    };
+    let len = (b - a).norm();
+    if len <= min_len_m {
+        return None;
+    }
+    let ab = b - a;
+    let t0 = ((closest.point - a).dot(&ab) / (len * len)).clamp(0.0, 1.0);
+    let level = closest.distance_m + band_m;
+    // Evaluate in the shape's frame: the segment is transformed once.
+    let la = rotation.inverse_transform_vector(&(a - center));
+    let lab = rotation.inverse_transform_vector(&ab);
+    let f = |t: f64| shape.local_distance(&(la + lab * t)).0;
+    // Quick test: is the distance still within the band a little way either side?
+    let probe = (0.5 * min_len_m / len).min(1.0);
+    let (lo_in, hi_in) = (f((t0 - probe).max(0.0)) <= level, f((t0 + probe).min(1.0)) <= level);
+    if !lo_in && !hi_in {
+        return None;
+    }
+    // Bisect for the last t on each side that is still within the band.
+    let edge = |inside: f64, outside: f64| {
+        let (mut i, mut o) = (inside, outside);
+        if f(o) <= level {
+            return o;
+        }
+        for _ in 0..12 {
+            let m = 0.5 * (i + o);
+            if f(m) <= level { i = m } else { o = m }
+        }
+        i
+    };
+    let t_lo = if lo_in { edge(t0, 0.0) } else { t0 };
+    let t_hi = if hi_in { edge(t0, 1.0) } else { t0 };
+    ((t_hi - t_lo) * len >= min_len_m).then(|| (a + ab * t_lo, a + ab * t_hi))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn brute(a: &Point3<f64>, b: &Point3<f64>, s: &Shape) -> f64 {
         (0..=20_000).map(|i| s.point_distance(&(a + (b - a) * (i as f64 / 20_000.0))).0).fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn a_segment_along_a_face_has_a_flat_stretch() {
+        let b = Shape::Box {
+            center: Point3::origin(),
+            rotation: UnitQuaternion::identity(),
+            half_extents_m: Vector3::new(0.1, 0.1, 0.2),
+        };
+        // Vertical segment 0.3 m from the +x face, longer than the face.
+        let (a, e) = (Point3::new(0.4, 0.0, -1.0), Point3::new(0.4, 0.0, 1.0));
+        let p = segment_proximity(&a, &e, &b);
+        assert!((p.distance_m - 0.3).abs() < 1e-9);
+        let (lo, hi) = flat_stretch(&a, &e, &b, &p, 0.003, 0.01).expect("flat along the face");
+        assert!(lo.z < -0.19 && hi.z > 0.19 && lo.z > -0.3 && hi.z < 0.3, "{lo:?} {hi:?}");
+        // A segment pointing at the box has a unique closest point.
+        let (a, e) = (Point3::new(0.4, 0.0, 0.0), Point3::new(1.4, 0.0, 0.0));
+        let p = segment_proximity(&a, &e, &b);
+        assert!(flat_stretch(&a, &e, &b, &p, 0.003, 0.01).is_none());
     }
 
     #[test]

@@ -539,7 +539,8 @@ impl Predictor {
     /// upper estimate of what the task needs), and the closest it came on the way (a
     /// lower one). Candidates: the upper estimate, the midpoint, the lower one, and each
     /// bound 2 cm further (rounded down to a centimetre, never below the floor, duplicates
-    /// dropped), each also at 40 % speed, and 40 % speed alone when something moves.
+    /// dropped), each also at 40 % speed, and 40 % speed alone when something moves;
+    /// the first `max_alternatives + 1` of them are verified.
     fn candidates(&self, spec: &PredictionSpec, relaxed: &Rollout, moving: bool) -> Vec<Candidate> {
         let cm = |v: f64| (v * 100.0).floor() / 100.0;
         let pick = |f: &dyn Fn(f64, f64, f64) -> f64| -> Vec<f64> {
@@ -581,8 +582,13 @@ impl Predictor {
         }
         // Slowing down alone only helps against something that moves.
         if slow < spec.speed_scale && moving {
-            out.push(Candidate { clearance_m: spec.clearance_m.clone(), speed_scale: slow, relax: Relaxation::Off });
+            out.insert(
+                out.len().min(2),
+                Candidate { clearance_m: spec.clearance_m.clone(), speed_scale: slow, relax: Relaxation::Off },
+            );
         }
+        // Verifying costs a rollout each: the most promising first, one spare.
+        out.truncate(spec.max_alternatives.max(1) + 1);
         out
     }
 
