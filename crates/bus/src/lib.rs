@@ -321,7 +321,9 @@ impl Lcm {
     }
 
     fn handle_locked(&self, timeout: Duration) -> Result<bool, BusError> {
-        let ms = i32::try_from(timeout.as_millis()).unwrap_or(i32::MAX);
+        // Round up: liblcm waits in whole milliseconds, and rounding a sub-millisecond wait
+        // down to 0 would make a caller waiting for a deadline spin.
+        let ms = i32::try_from(timeout.as_micros().div_ceil(1000)).unwrap_or(i32::MAX);
         // SAFETY: valid instance; the caller holds `handling`.
         let rc = unsafe { ffi::lcm_handle_timeout(self.inner.ptr.as_ptr(), ms) };
         match rc {

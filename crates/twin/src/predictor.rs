@@ -376,14 +376,9 @@ impl Predictor {
         self.validate(snap, spec)?;
         let nominal =
             Candidate { clearance_m: spec.clearance_m.clone(), speed_scale: spec.speed_scale, relax: Relaxation::Off };
-        let mut first = vec![nominal.clone()];
         let any_relaxable = self.cfg.obstacles.iter().any(|o| o.relaxable);
-        if spec.allow_relaxation && any_relaxable {
-            // Speculatively run the relaxed problem alongside the nominal one: both fit
-            // the two cores, and the relaxed run is needed whenever the nominal fails.
-            first.push(Candidate { relax: Relaxation::On, ..nominal.clone() });
-        }
-        let runs = self.run_all(snap, spec, &first);
+        let search = spec.allow_relaxation && spec.max_alternatives > 0 && any_relaxable;
+        let (runs, candidates) = self.run_pipeline(snap, spec, nominal, search);
         let nominal_run = runs[0].clone();
         let (feasible, reason, reason_text) = self.verdict(&nominal_run, spec);
         let mut prediction = Prediction {
@@ -396,11 +391,9 @@ impl Predictor {
             wall_time_ms: 0.0,
         };
         if !feasible && spec.allow_relaxation && spec.max_alternatives > 0 {
-            if let Some(relaxed) = runs.get(1) {
-                let moving = snap.bodies.iter().any(|b| b.velocity_mps.iter().any(|v| v.abs() > 1e-3));
-                let candidates = self.candidates(spec, relaxed, moving);
+            if search {
                 prediction.candidates_tried = candidates.len();
-                let verified = self.run_all(snap, spec, &candidates);
+                let verified = runs[2..].to_vec();
                 let mut alts: Vec<Alternative> = candidates
                     .into_iter()
                     .zip(verified)
@@ -592,35 +585,91 @@ impl Predictor {
         out
     }
 
-    /// Runs candidates on the worker threads (each takes the next unclaimed candidate);
-    /// results in candidate order. Every rollout starts from the snapshot with reset
-    /// solver state, so the results do not depend on the number of threads.
-    fn run_all(&self, snap: &Snapshot, spec: &PredictionSpec, candidates: &[Candidate]) -> Vec<Rollout> {
-        use std::sync::atomic::{AtomicUsize, Ordering};
-        let threads = self.threads.min(candidates.len()).max(1);
-        let next = AtomicUsize::new(0);
-        let work = |w: &mut Worker<'_>| {
-            let mut done = Vec::new();
+    /// Runs the nominal rollout and, when `search`, the relaxed one, on the worker
+    /// threads; as soon as the relaxed one is done its candidates join the queue, so that
+    /// their verification overlaps the nominal rollout. When the nominal turns out
+    /// feasible no further candidate is started. Returns the rollouts in job order
+    /// (nominal, relaxed, candidates…) and the candidates.
+    fn run_pipeline(
+        &self,
+        snap: &Snapshot,
+        spec: &PredictionSpec,
+        nominal: Candidate,
+        search: bool,
+    ) -> (Vec<Rollout>, Vec<Candidate>) {
+        use std::sync::{Condvar, Mutex};
+        struct Queue {
+            jobs: Vec<Candidate>,
+            results: Vec<Option<Rollout>>,
+            next: usize,
+            in_flight: usize,
+            expanded: bool,
+            cancelled: bool,
+        }
+        let mut jobs = vec![nominal.clone()];
+        if search {
+            jobs.push(Candidate { relax: Relaxation::On, ..nominal });
+        }
+        let n = jobs.len();
+        let queue = Mutex::new(Queue {
+            jobs,
+            results: vec![None; n],
+            next: 0,
+            in_flight: 0,
+            expanded: !search,
+            cancelled: false,
+        });
+        let changed = Condvar::new();
+        let moving = snap.bodies.iter().any(|b| b.velocity_mps.iter().any(|v| v.abs() > 1e-3));
+        let lock = || queue.lock().unwrap_or_else(|p| p.into_inner());
+        let work = || {
+            let mut w = Worker::new(self);
             loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(c) = candidates.get(i) else { break };
-                done.push((i, w.rollout(self, snap, spec, c)));
+                let (i, job) = {
+                    let mut q = lock();
+                    loop {
+                        if !q.cancelled && q.next < q.jobs.len() {
+                            let i = q.next;
+                            q.next += 1;
+                            q.in_flight += 1;
+                            break (i, q.jobs[i].clone());
+                        }
+                        if q.in_flight == 0 && (q.expanded || q.cancelled) {
+                            return;
+                        }
+                        q = changed.wait(q).unwrap_or_else(|p| p.into_inner());
+                    }
+                };
+                let r = w.rollout(self, snap, spec, &job);
+                let mut q = lock();
+                if i == 0 && self.verdict(&r, spec).0 {
+                    q.cancelled = true;
+                }
+                if i == 1 && !q.expanded {
+                    let more = self.candidates(spec, &r, moving);
+                    q.results.extend(std::iter::repeat_n(None, more.len()));
+                    q.jobs.extend(more);
+                    q.expanded = true;
+                }
+                q.results[i] = Some(r);
+                q.in_flight -= 1;
+                changed.notify_all();
             }
-            done
         };
-        let chunks: Vec<Vec<(usize, Rollout)>> = if threads == 1 {
-            vec![work(&mut Worker::new(self))]
+        let threads = self.threads.max(1);
+        if threads == 1 {
+            work();
         } else {
             std::thread::scope(|s| {
-                let handles: Vec<_> = (0..threads).map(|_| s.spawn(|| work(&mut Worker::new(self)))).collect();
-                handles.into_iter().map(|h| h.join().unwrap_or_default()).collect()
-            })
-        };
-        let mut results: Vec<Option<Rollout>> = vec![None; candidates.len()];
-        for (i, r) in chunks.into_iter().flatten() {
-            results[i] = Some(r);
+                for _ in 0..threads {
+                    s.spawn(work);
+                }
+            });
         }
-        results.into_iter().map(Option::unwrap_or_default).collect()
+        let q = queue.into_inner().unwrap_or_else(|p| p.into_inner());
+        let candidates = q.jobs[n.min(q.jobs.len())..].to_vec();
+        let results = q.results.into_iter().map(Option::unwrap_or_default).collect();
+        (results, candidates)
     }
 }
 
@@ -783,7 +832,11 @@ impl<'m> Worker<'m> {
                 break;
             }
             if k % window == 0 {
-                if window_start_error - out.task_error_m < cfg.watchdog.stall_progress_m && k > 0 {
+                // Less progress than half the tolerance per window: a run that reaches the
+                // goal shrinks its error faster than that until it is within tolerance.
+                if window_start_error - out.task_error_m < cfg.watchdog.stall_progress_m.max(0.5 * spec.tolerance_m)
+                    && k > 0
+                {
                     r.stalled = true;
                     break;
                 }
