@@ -107,18 +107,7 @@ pub mod scenario {
 
     /// A mocap frame with the TurtleBot and the operator's hand.
     pub fn mocap() -> hrc::MocapFrame {
-        let body = |name: &str, p: [f64; 3]| hrc::RigidBody {
-            name: name.into(),
-            position_m: p,
-            quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
-            tracking_valid: true,
-            ..Default::default()
-        };
-        hrc::MocapFrame {
-            num_bodies: 2,
-            bodies: vec![body("turtlebot", TURTLEBOT), body("operator_hand", [-1.35, 0.9, 0.3])],
-            ..Default::default()
-        }
+        hrc_control::mocap_frame(&[("turtlebot", TURTLEBOT), ("operator_hand", [-1.35, 0.9, 0.3])])
     }
 
     /// The task message of the scenario.

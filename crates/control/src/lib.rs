@@ -93,6 +93,24 @@ pub fn position_task(task_id: i64, goal_m: [f64; 3], tolerance_m: f64, speed_sca
     }
 }
 
+/// A mocap frame of tracked bodies at rest, each `(name, position in the world frame m)`,
+/// unrotated and tracked (scenarios, tests, the simulated mocap).
+pub fn mocap_frame(bodies: &[(&str, [f64; 3])]) -> hrc::MocapFrame {
+    let bodies: Vec<hrc::RigidBody> = bodies
+        .iter()
+        .enumerate()
+        .map(|(i, (name, p))| hrc::RigidBody {
+            id: i as i32 + 1,
+            name: (*name).to_owned(),
+            position_m: *p,
+            quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+            tracking_valid: true,
+            mean_error_m: 0.0,
+        })
+        .collect();
+    hrc::MocapFrame { utime: now_utime(), num_bodies: bodies.len() as i16, bodies, ..Default::default() }
+}
+
 /// Counters of a controller run.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct RunStats {

@@ -21,15 +21,7 @@ fn state(seq: i64, q: [f64; 6]) -> hrc::Ur10eState {
 }
 
 fn mocap() -> hrc::MocapFrame {
-    let body = |name: &str, p: [f64; 3]| hrc::RigidBody {
-        name: name.into(),
-        position_m: p,
-        quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
-        tracking_valid: true,
-        ..Default::default()
-    };
-    let bodies = vec![body("turtlebot", [-1.05, 0.55, 0.096]), body("operator_hand", [-1.35, 0.9, 0.3])];
-    hrc::MocapFrame { num_bodies: 2, bodies, ..Default::default() }
+    hrc_control::mocap_frame(&[("turtlebot", [-1.05, 0.55, 0.096]), ("operator_hand", [-1.35, 0.9, 0.3])])
 }
 
 fn task(id: i64, goal: [f64; 3]) -> hrc::ActiveTask {

@@ -311,8 +311,8 @@ impl Plant {
     }
 }
 
-/// Bodies from the shoulder down the arm's subtree.
-fn is_arm_body(model: &MjModel, mut b: usize, shoulder: usize) -> bool {
+/// Whether body `b` is in the arm's subtree (from the shoulder on).
+pub(crate) fn is_arm_body(model: &MjModel, mut b: usize, shoulder: usize) -> bool {
     loop {
         if b == shoulder {
             return true;

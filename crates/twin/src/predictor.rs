@@ -34,7 +34,7 @@ use hrc_control::CellConfig;
 use hrc_kinematics::RobotModel;
 
 use crate::TwinError;
-use crate::plant::JOINTS;
+use crate::plant::{JOINTS, is_arm_body};
 
 /// A tracked body at the snapshot's time.
 #[derive(Debug, Clone, PartialEq)]
@@ -233,18 +233,6 @@ pub struct Predictor {
 impl std::fmt::Debug for Predictor {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Predictor").field("threads", &self.threads).field("solver", &self.solver).finish()
-    }
-}
-
-fn is_arm_body(model: &MjModel, mut b: usize, shoulder: usize) -> bool {
-    loop {
-        if b == shoulder {
-            return true;
-        }
-        if b == 0 {
-            return false;
-        }
-        b = model.body_parentid()[b] as usize;
     }
 }
 

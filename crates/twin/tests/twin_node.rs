@@ -13,18 +13,7 @@ use hrc_twin::predictor::{Predictor, SolverKind};
 use hrc_twin::twin_node::{TwinSync, run_twin};
 
 fn frame(turtlebot: [f64; 3]) -> hrc::MocapFrame {
-    let body = |name: &str, p: [f64; 3]| hrc::RigidBody {
-        name: name.into(),
-        position_m: p,
-        quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
-        tracking_valid: true,
-        ..Default::default()
-    };
-    hrc::MocapFrame {
-        num_bodies: 2,
-        bodies: vec![body("turtlebot", turtlebot), body("operator_hand", [-1.35, 0.9, 0.3])],
-        ..Default::default()
-    }
+    hrc_control::mocap_frame(&[("turtlebot", turtlebot), ("operator_hand", [-1.35, 0.9, 0.3])])
 }
 
 fn request(id: i64, goal: [f64; 3]) -> hrc::PredictionRequest {
