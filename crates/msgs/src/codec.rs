@@ -2,8 +2,9 @@
 //!
 //! Decoding is total. Every read checks the bytes left; every length field is checked
 //! for sign and against the bytes left (times the smallest encoding of one element)
-//! before anything is allocated; strings must be NUL-terminated UTF-8; a message must
-//! use its buffer exactly. Errors are values of [`DecodeError`].
+//! before anything is allocated; strings must be NUL-terminated UTF-8 without an inner
+//! NUL (which the encoder refuses too, so whatever decodes re-encodes); a message must use
+//! its buffer exactly. Errors are values of [`DecodeError`].
 
 /// A type with an LCM encoding. Implemented by the generated structs.
 pub trait Message: Sized {
@@ -112,6 +113,14 @@ pub enum DecodeError {
         /// Where the string starts.
         offset: usize,
     },
+    /// A string holds a NUL byte before its end (LCM's C and Java decoders would cut
+    /// it there, so it has no single meaning).
+    NulInString {
+        /// The member.
+        field: &'static str,
+        /// Where the string starts.
+        offset: usize,
+    },
     /// A string is not UTF-8.
     InvalidUtf8 {
         /// The member.
@@ -143,6 +152,7 @@ impl std::fmt::Display for DecodeError {
                 write!(f, "string {field} at byte {offset} has length prefix {value}")
             }
             Self::StringNotTerminated { field, offset } => write!(f, "string {field} at byte {offset} lacks its NUL"),
+            Self::NulInString { field, offset } => write!(f, "string {field} at byte {offset} holds a NUL byte"),
             Self::InvalidUtf8 { field, offset } => write!(f, "string {field} at byte {offset} is not UTF-8"),
             Self::TrailingBytes { count } => write!(f, "{count} bytes after the end of the message"),
         }
@@ -319,6 +329,9 @@ impl<'a> Reader<'a> {
         let (text, nul) = bytes.split_at(len - 1);
         if nul != [0] {
             return Err(DecodeError::StringNotTerminated { field, offset });
+        }
+        if text.contains(&0) {
+            return Err(DecodeError::NulInString { field, offset });
         }
         let text = std::str::from_utf8(text).map_err(|_| DecodeError::InvalidUtf8 { field, offset })?;
         Ok(text.to_owned())

@@ -78,6 +78,9 @@ fn trailing_bytes_wrong_fingerprint_and_bad_strings() {
     let mut bad_utf8 = bytes.clone();
     bad_utf8[96 + 1] = 0xff;
     assert!(matches!(Sample::decode(&bad_utf8), Err(DecodeError::InvalidUtf8 { field: "name", offset: 92 })));
+    let mut inner_nul = bytes.clone();
+    inner_nul[96 + 3] = 0;
+    assert!(matches!(Sample::decode(&inner_nul), Err(DecodeError::NulInString { field: "name", offset: 92 })));
     let mut no_nul = bytes.clone();
     no_nul[96 + 10] = b'!';
     assert!(matches!(Sample::decode(&no_nul), Err(DecodeError::StringNotTerminated { field: "name", .. })));
