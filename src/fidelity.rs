@@ -113,20 +113,8 @@ pub fn run(args: &FidelityArgs) -> anyhow::Result<()> {
         }
         let mut node = ControllerNode::new(cfg.clone(), ur10e_model()?, solver(SolverChoice::ActiveSet))?;
         node.on_task(&position_task(1, goal, 0.01, 1.0)).map_err(|e| anyhow::anyhow!("{}", e.reason))?;
-        let frame = hrc::MocapFrame {
-            num_bodies: 2,
-            bodies: bodies
-                .iter()
-                .map(|b| hrc::RigidBody {
-                    name: b.name.clone(),
-                    position_m: b.position_m,
-                    quaternion_wxyz: b.quaternion_wxyz,
-                    tracking_valid: true,
-                    ..Default::default()
-                })
-                .collect(),
-            ..Default::default()
-        };
+        let named: Vec<(&str, [f64; 3])> = bodies.iter().map(|b| (b.name.as_str(), b.position_m)).collect();
+        let frame = hrc_control::mocap_frame(&named);
         let mut executed_time = None;
         let mut executed_clearance = f64::INFINITY;
         let mut contact = false;

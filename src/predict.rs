@@ -30,6 +30,14 @@ pub struct PredictArgs {
     config: Option<PathBuf>,
 }
 
+/// The predictor's solver for a command-line choice.
+pub fn solver_kind(choice: SolverChoice) -> SolverKind {
+    match choice {
+        SolverChoice::ActiveSet => SolverKind::ActiveSet,
+        SolverChoice::Clarabel => SolverKind::Clarabel,
+    }
+}
+
 fn reason_name(r: Reason) -> &'static str {
     match r {
         Reason::None => "none",
@@ -71,10 +79,7 @@ pub fn run(args: &PredictArgs) -> anyhow::Result<()> {
     let scenario = Scenario::from_toml(&text, &args.scenario.display().to_string())?;
     let mut cfg = load_config(args.config.as_ref())?;
     scenario.apply_overrides(&mut cfg);
-    let solver = match args.solver {
-        SolverChoice::ActiveSet => SolverKind::ActiveSet,
-        SolverChoice::Clarabel => SolverKind::Clarabel,
-    };
+    let solver = solver_kind(args.solver);
     let relaxable = cfg.obstacles.iter().position(|o| o.relaxable).unwrap_or(0);
     let predictor = Predictor::new(&default_scene(), cfg, ur10e_model()?, args.threads, solver)?;
     let (snapshot, spec) = scenario.to_request(&predictor, HOME_Q_RAD)?;
@@ -116,10 +121,7 @@ pub struct TwinArgs {
 
 pub fn run_twin_node(lcm_url: Option<&str>, args: &TwinArgs) -> anyhow::Result<()> {
     let cfg = load_config(args.config.as_ref())?;
-    let solver = match args.solver {
-        SolverChoice::ActiveSet => SolverKind::ActiveSet,
-        SolverChoice::Clarabel => SolverKind::Clarabel,
-    };
+    let solver = solver_kind(args.solver);
     let predictor = Predictor::new(&default_scene(), cfg, ur10e_model()?, args.threads, solver)?;
     let lcm = hrc_bus::Lcm::new(lcm_url)?;
     eprintln!(

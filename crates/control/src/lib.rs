@@ -16,7 +16,7 @@ use hrc_bus::{BusError, Lcm, now_utime};
 use hrc_msgs::{channels, hrc};
 
 pub use config::{CellConfig, ConfigError};
-pub use node::{ControlTask, ControllerNode, TaskRejection, task_from_msg};
+pub use node::{BodyTracker, ControlTask, ControllerNode, TaskRejection, task_from_msg};
 
 /// Errors of the control layer.
 #[derive(Debug)]

@@ -134,27 +134,38 @@ pub fn task_from_msg(cfg: &CellConfig, msg: &hrc::ActiveTask) -> Result<ControlT
     })
 }
 
-#[derive(Debug, Clone)]
-struct Tracked {
-    name: String,
-    last_utime: Option<i64>,
-    position: Point3<f64>,
-    rotation: UnitQuaternion<f64>,
-    velocity: Vector3<f64>,
+/// A tracked rigid body: newest valid pose, a velocity estimated from successive
+/// positions, and the time of the newest sample. Shared by the controller and the twin.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyTracker {
+    /// The rigid body's name.
+    pub name: String,
+    /// When the newest valid sample arrived, µs (`None` before the first).
+    pub last_utime: Option<i64>,
+    /// Position, world frame, m.
+    pub position: Point3<f64>,
+    /// Orientation, unit quaternion w x y z.
+    pub quaternion_wxyz: [f64; 4],
+    /// Estimated velocity, world frame, m/s.
+    pub velocity: Vector3<f64>,
 }
 
-impl Tracked {
-    fn new(name: &str) -> Self {
-        Tracked {
+impl BodyTracker {
+    /// A body not seen yet.
+    pub fn new(name: &str) -> Self {
+        BodyTracker {
             name: name.to_owned(),
             last_utime: None,
             position: Point3::origin(),
-            rotation: UnitQuaternion::identity(),
+            quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
             velocity: Vector3::zeros(),
         }
     }
 
-    fn update(&mut self, utime: i64, body: &hrc::RigidBody) -> bool {
+    /// Takes a sample received at `utime`. Samples that are lost (tracking invalid), not
+    /// finite or with a degenerate quaternion are ignored, so the body ages. Returns
+    /// whether the sample was finite.
+    pub fn update(&mut self, utime: i64, body: &hrc::RigidBody) -> bool {
         let p = Point3::from(body.position_m);
         let q = body.quaternion_wxyz;
         let finite = p.coords.iter().all(|v| v.is_finite()) && q.iter().all(|v| v.is_finite());
@@ -172,12 +183,19 @@ impl Tracked {
             }
         }
         self.position = p;
-        self.rotation = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
+        self.quaternion_wxyz = q;
         self.last_utime = Some(utime);
         true
     }
 
-    fn age_s(&self, now: i64) -> f64 {
+    /// The orientation as a rotation.
+    pub fn rotation(&self) -> UnitQuaternion<f64> {
+        let q = self.quaternion_wxyz;
+        UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]))
+    }
+
+    /// Age of the newest sample at `now`, s (∞ before the first).
+    pub fn age_s(&self, now: i64) -> f64 {
         self.last_utime.map_or(f64::INFINITY, |t| (now - t) as f64 * 1e-6)
     }
 }
@@ -190,8 +208,8 @@ pub struct ControllerNode {
     solver_code: i8,
     state: Option<(i64, i64, Vector6<f64>, Vector6<f64>)>,
     nonfinite_state: bool,
-    operator: Tracked,
-    objects: Vec<Tracked>,
+    operator: BodyTracker,
+    objects: Vec<BodyTracker>,
     obstacles: Vec<Obstacle>,
     task: ControlTask,
     rejection: Option<TaskRejection>,
@@ -223,8 +241,8 @@ impl ControllerNode {
         let status =
             hrc::ControlStatus { solver: solver_code, constraints: Vec::with_capacity(rows + 6), ..Default::default() };
         Ok(ControllerNode {
-            operator: Tracked::new(&cfg.operator.body),
-            objects: cfg.obstacles.iter().map(|o| Tracked::new(&o.body)).collect(),
+            operator: BodyTracker::new(&cfg.operator.body),
+            objects: cfg.obstacles.iter().map(|o| BodyTracker::new(&o.body)).collect(),
             obstacles: Vec::with_capacity(cfg.obstacles.len() + 1),
             task: ControlTask {
                 task_id: 0,
@@ -348,7 +366,7 @@ impl ControllerNode {
             self.obstacles.push(Obstacle {
                 id: (k + 1) as i16,
                 kind: ObstacleKind::Object,
-                shape: o.shape.at(t.position, t.rotation),
+                shape: o.shape.at(t.position, t.rotation()),
                 velocity_mps: t.velocity,
                 clearance_m: self.task.clearance_m[k],
                 relaxable: o.relaxable,

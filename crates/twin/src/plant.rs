@@ -18,6 +18,57 @@ use crate::TwinError;
 pub const JOINTS: [&str; 6] =
     ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"];
 
+/// Where the arm and the mocap bodies sit in a compiled model of the cell, resolved once
+/// by name (the plant and the predictor index their data through it).
+#[derive(Debug, Clone)]
+pub(crate) struct CellIndex {
+    /// qpos address of each arm joint.
+    pub qpos_adr: [usize; 6],
+    /// qvel address of each arm joint.
+    pub dof_adr: [usize; 6],
+    /// Velocity actuator of each arm joint.
+    pub actuator: [usize; 6],
+    /// The shoulder body, root of the arm's subtree.
+    pub shoulder: usize,
+    /// Mocap bodies: (body name, mocap index).
+    pub mocap: Vec<(String, usize)>,
+}
+
+impl CellIndex {
+    pub(crate) fn resolve(model: &MjModel) -> Result<Self, TwinError> {
+        let id = |kind, name: &str| {
+            model
+                .name_to_id(kind, name)
+                .ok_or_else(|| TwinError::MissingName { kind: format!("{kind:?}"), name: name.to_owned() })
+        };
+        let mut qpos_adr = [0; 6];
+        let mut dof_adr = [0; 6];
+        let mut actuator = [0; 6];
+        for (i, j) in JOINTS.iter().enumerate() {
+            let jid = id(MjtObjBase::mjOBJ_JOINT, j)?;
+            qpos_adr[i] = model.jnt_qposadr()[jid] as usize;
+            dof_adr[i] = model.jnt_dofadr()[jid] as usize;
+            actuator[i] = id(MjtObjBase::mjOBJ_ACTUATOR, &j.replace("_joint", ""))?;
+        }
+        let shoulder = id(MjtObjBase::mjOBJ_BODY, "shoulder_link")?;
+        let mut mocap = Vec::new();
+        for b in 0..model.ffi().nbody as usize {
+            let m = model.body_mocapid()[b];
+            if m >= 0
+                && let Some(name) = model.id_to_name(MjtObjBase::mjOBJ_BODY, b)
+            {
+                mocap.push((name.to_owned(), m as usize));
+            }
+        }
+        Ok(CellIndex { qpos_adr, dof_adr, actuator, shoulder, mocap })
+    }
+
+    /// The mocap index of a body.
+    pub(crate) fn mocap_id(&self, name: &str) -> Option<usize> {
+        self.mocap.iter().find(|(n, _)| n == name).map(|(_, m)| *m)
+    }
+}
+
 /// How the plant differs from the ideal model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlantConfig {
@@ -86,12 +137,8 @@ pub struct PlantState {
 /// The simulated robot and scene.
 pub struct Plant {
     data: MjData<Box<MjModel>>,
-    qpos_adr: [usize; 6],
-    dof_adr: [usize; 6],
-    actuator: [usize; 6],
+    index: CellIndex,
     tcp_site: usize,
-    mocap: Vec<(String, usize)>,
-    robot_body_min: usize,
     pending: VecDeque<(f64, f64, [f64; 6])>,
     active: Option<(f64, [f64; 6])>,
     cfg: PlantConfig,
@@ -112,24 +159,13 @@ impl Plant {
         crate::check_mujoco()?;
         let mut model = MjModel::from_xml(path)
             .map_err(|e| TwinError::Model { source_name: path.display().to_string(), message: e.to_string() })?;
-        let id = |m: &MjModel, kind, name: &str| {
-            m.name_to_id(kind, name)
-                .ok_or_else(|| TwinError::MissingName { kind: format!("{kind:?}"), name: name.to_owned() })
-        };
-        let mut qpos_adr = [0; 6];
-        let mut dof_adr = [0; 6];
-        let mut actuator = [0; 6];
-        for (i, j) in JOINTS.iter().enumerate() {
-            let jid = id(&model, MjtObjBase::mjOBJ_JOINT, j)?;
-            qpos_adr[i] = model.jnt_qposadr()[jid] as usize;
-            dof_adr[i] = model.jnt_dofadr()[jid] as usize;
-            actuator[i] = id(&model, MjtObjBase::mjOBJ_ACTUATOR, &j.replace("_joint", ""))?;
-        }
-        let tcp_site = id(&model, MjtObjBase::mjOBJ_SITE, "tcp")?;
-        let robot_body_min = id(&model, MjtObjBase::mjOBJ_BODY, "shoulder_link")?;
+        let index = CellIndex::resolve(&model)?;
+        let tcp_site = model
+            .name_to_id(MjtObjBase::mjOBJ_SITE, "tcp")
+            .ok_or_else(|| TwinError::MissingName { kind: "site".into(), name: "tcp".into() })?;
         // Mismatch: masses and inertias of the arm's bodies, joint damping.
         let nbody = model.ffi().nbody as usize;
-        let arm_bodies: Vec<usize> = (0..nbody).filter(|&b| is_arm_body(&model, b, robot_body_min)).collect();
+        let arm_bodies: Vec<usize> = (0..nbody).filter(|&b| is_arm_body(&model, b, index.shoulder)).collect();
         for &b in &arm_bodies {
             // The robot's own gravity compensation assumes the nominal masses.
             model.body_gravcomp_mut()[b] /= cfg.mass_scale;
@@ -138,41 +174,20 @@ impl Plant {
                 *v *= cfg.mass_scale;
             }
         }
-        for &d in &dof_adr {
+        for &d in &index.dof_adr {
             model.dof_damping_mut()[d] *= cfg.damping_scale;
-        }
-        let mut mocap = Vec::new();
-        for b in 0..nbody {
-            let m = model.body_mocapid()[b];
-            if m >= 0
-                && let Some(name) = model.id_to_name(MjtObjBase::mjOBJ_BODY, b)
-            {
-                mocap.push((name.to_owned(), m as usize));
-            }
         }
         let mut data = MjData::new(Box::new(model));
         if data.model().ffi().nkey > 0 {
             let _ = data.reset_keyframe(0);
         }
-        for i in 0..6 {
-            data.qpos_mut()[qpos_adr[i]] = q0_rad[i];
-            data.qvel_mut()[dof_adr[i]] = 0.0;
+        for (i, q) in q0_rad.iter().enumerate() {
+            data.qpos_mut()[index.qpos_adr[i]] = *q;
+            data.qvel_mut()[index.dof_adr[i]] = 0.0;
         }
         data.forward();
         let rng = cfg.seed ^ 0x9e37_79b9_7f4a_7c15;
-        Ok(Plant {
-            data,
-            qpos_adr,
-            dof_adr,
-            actuator,
-            tcp_site,
-            mocap,
-            robot_body_min,
-            pending: VecDeque::new(),
-            active: None,
-            cfg,
-            rng,
-        })
+        Ok(Plant { data, index, tcp_site, pending: VecDeque::new(), active: None, cfg, rng })
     }
 
     /// Simulation time, s.
@@ -208,7 +223,7 @@ impl Plant {
             Some((until, qd)) if until >= now => qd,
             _ => [0.0; 6],
         };
-        for (&a, v) in self.actuator.iter().zip(qd) {
+        for (&a, v) in self.index.actuator.iter().zip(qd) {
             self.data.ctrl_mut()[a] = v;
         }
         self.data.step();
@@ -228,12 +243,12 @@ impl Plant {
 
     /// The true joint positions, rad.
     pub fn true_q(&self) -> [f64; 6] {
-        std::array::from_fn(|i| self.data.qpos()[self.qpos_adr[i]])
+        std::array::from_fn(|i| self.data.qpos()[self.index.qpos_adr[i]])
     }
 
     /// The true joint velocities, rad/s.
     pub fn true_qd(&self) -> [f64; 6] {
-        std::array::from_fn(|i| self.data.qvel()[self.dof_adr[i]])
+        std::array::from_fn(|i| self.data.qvel()[self.index.dof_adr[i]])
     }
 
     /// The true TCP position, world frame, m.
@@ -267,15 +282,14 @@ impl Plant {
 
     /// Names of the mocap bodies of the scene.
     pub fn mocap_bodies(&self) -> impl Iterator<Item = &str> {
-        self.mocap.iter().map(|(n, _)| n.as_str())
+        self.index.mocap.iter().map(|(n, _)| n.as_str())
     }
 
     /// Moves a mocap body (position m, quaternion w x y z, world frame).
     pub fn set_mocap_pose(&mut self, body: &str, pos: [f64; 3], quat_wxyz: [f64; 4]) -> Result<(), TwinError> {
-        let &(_, m) = self
-            .mocap
-            .iter()
-            .find(|(n, _)| n == body)
+        let m = self
+            .index
+            .mocap_id(body)
             .ok_or_else(|| TwinError::MissingName { kind: "mocap body".into(), name: body.to_owned() })?;
         if !(pos.iter().chain(quat_wxyz.iter()).all(|v| v.is_finite())) {
             return Err(TwinError::Config { field: "mocap pose", value: f64::NAN });
@@ -287,7 +301,7 @@ impl Plant {
 
     /// A mocap body's pose (position, quaternion w x y z).
     pub fn mocap_pose(&self, body: &str) -> Option<([f64; 3], [f64; 4])> {
-        let &(_, m) = self.mocap.iter().find(|(n, _)| n == body)?;
+        let m = self.index.mocap_id(body)?;
         Some((self.data.mocap_pos()[m], self.data.mocap_quat()[m]))
     }
 
@@ -298,8 +312,8 @@ impl Plant {
         for c in self.data.contact() {
             let [g1, g2] = c.geom;
             let (b1, b2) = (model.geom_bodyid()[g1 as usize] as usize, model.geom_bodyid()[g2 as usize] as usize);
-            let arm1 = is_arm_body(model, b1, self.robot_body_min);
-            let arm2 = is_arm_body(model, b2, self.robot_body_min);
+            let arm1 = is_arm_body(model, b1, self.index.shoulder);
+            let arm2 = is_arm_body(model, b2, self.index.shoulder);
             let name = |g: i32| model.id_to_name(MjtObjBase::mjOBJ_GEOM, g as usize).unwrap_or("?").to_owned();
             if arm1 && !arm2 {
                 out.push((name(g1), name(g2)));

@@ -34,7 +34,7 @@ use hrc_control::CellConfig;
 use hrc_kinematics::RobotModel;
 
 use crate::TwinError;
-use crate::plant::{JOINTS, is_arm_body};
+use crate::plant::{CellIndex, is_arm_body};
 
 /// A tracked body at the snapshot's time.
 #[derive(Debug, Clone, PartialEq)]
@@ -211,10 +211,7 @@ impl std::error::Error for PredictError {}
 /// The cell in MuJoCo, resolved once.
 struct TwinModel {
     model: MjModel,
-    qpos_adr: [usize; 6],
-    dof_adr: [usize; 6],
-    actuator: [usize; 6],
-    mocap: Vec<(String, usize)>,
+    index: CellIndex,
     geom_is_arm: Vec<bool>,
     geom_names: Vec<String>,
 }
@@ -249,45 +246,23 @@ impl Predictor {
         crate::check_mujoco()?;
         let model = MjModel::from_xml(scene)
             .map_err(|e| TwinError::Model { source_name: scene.display().to_string(), message: e.to_string() })?;
-        let id = |kind, name: &str| {
-            model
-                .name_to_id(kind, name)
-                .ok_or_else(|| TwinError::MissingName { kind: format!("{kind:?}"), name: name.to_owned() })
-        };
-        let mut qpos_adr = [0; 6];
-        let mut dof_adr = [0; 6];
-        let mut actuator = [0; 6];
-        for (i, j) in JOINTS.iter().enumerate() {
-            let jid = id(MjtObjBase::mjOBJ_JOINT, j)?;
-            qpos_adr[i] = model.jnt_qposadr()[jid] as usize;
-            dof_adr[i] = model.jnt_dofadr()[jid] as usize;
-            actuator[i] = id(MjtObjBase::mjOBJ_ACTUATOR, &j.replace("_joint", ""))?;
-        }
-        let shoulder = id(MjtObjBase::mjOBJ_BODY, "shoulder_link")?;
+        let index = CellIndex::resolve(&model)?;
         let ngeom = model.ffi().ngeom as usize;
-        let geom_is_arm = (0..ngeom).map(|g| is_arm_body(&model, model.geom_bodyid()[g] as usize, shoulder)).collect();
+        let geom_is_arm =
+            (0..ngeom).map(|g| is_arm_body(&model, model.geom_bodyid()[g] as usize, index.shoulder)).collect();
         let geom_names = (0..ngeom)
             .map(|g| model.id_to_name(MjtObjBase::mjOBJ_GEOM, g).map_or_else(|| format!("geom{g}"), str::to_owned))
             .collect();
-        let mut mocap = Vec::new();
-        for b in 0..model.ffi().nbody as usize {
-            let m = model.body_mocapid()[b];
-            if m >= 0
-                && let Some(name) = model.id_to_name(MjtObjBase::mjOBJ_BODY, b)
-            {
-                mocap.push((name.to_owned(), m as usize));
-            }
-        }
         // Every configured body must be a mocap body of the scene.
         for name in std::iter::once(&cfg.operator.body).chain(cfg.obstacles.iter().map(|o| &o.body)) {
-            if !mocap.iter().any(|(n, _)| n == name) {
+            if index.mocap_id(name).is_none() {
                 return Err(TwinError::MissingName { kind: "mocap body".into(), name: name.clone() });
             }
         }
         let template = CbfController::new(robot, cfg.cbf_params(), cfg.obstacles.len() + 1)
             .map_err(|e| TwinError::Cbf(e.to_string()))?;
         Ok(Predictor {
-            twin: TwinModel { model, qpos_adr, dof_adr, actuator, mocap, geom_is_arm, geom_names },
+            twin: TwinModel { model, index, geom_is_arm, geom_names },
             cfg,
             template,
             threads: threads.max(1),
@@ -323,7 +298,7 @@ impl Predictor {
             if !finite(&b.position_m) || !finite(&b.quaternion_wxyz) || !finite(&b.velocity_mps) {
                 return Err(PredictError::NonFinite("a body pose of the snapshot"));
             }
-            if !self.twin.mocap.iter().any(|(n, _)| n == &b.name) {
+            if self.twin.index.mocap_id(&b.name).is_none() {
                 return Err(PredictError::UnknownBody(b.name.clone()));
             }
         }
@@ -722,11 +697,11 @@ impl<'m> Worker<'m> {
         // Copy the snapshot into this worker's data.
         self.data.reset();
         for i in 0..6 {
-            self.data.qpos_mut()[twin.qpos_adr[i]] = snap.q_rad[i];
-            self.data.qvel_mut()[twin.dof_adr[i]] = snap.qd_radps[i];
+            self.data.qpos_mut()[twin.index.qpos_adr[i]] = snap.q_rad[i];
+            self.data.qvel_mut()[twin.index.dof_adr[i]] = snap.qd_radps[i];
         }
         let body = |name: &str| snap.bodies.iter().find(|b| b.name == name);
-        let mocap_of = |name: &str| twin.mocap.iter().find(|(n, _)| n == name).map(|(_, m)| *m);
+        let mocap_of = |name: &str| twin.index.mocap_id(name);
         for b in &snap.bodies {
             if let Some(m) = mocap_of(&b.name) {
                 self.data.mocap_pos_mut()[m] = b.position_m;
@@ -785,7 +760,7 @@ impl<'m> Worker<'m> {
                     });
                 }
             }
-            let q = Vector6::from_fn(|i, _| self.data.qpos()[twin.qpos_adr[i]]);
+            let q = Vector6::from_fn(|i, _| self.data.qpos()[twin.index.qpos_adr[i]]);
             for v in q.iter() {
                 r.trajectory_hash = (r.trajectory_hash ^ v.to_bits()).wrapping_mul(0x0100_0000_01b3);
             }
@@ -831,7 +806,7 @@ impl<'m> Worker<'m> {
                 window_start_error = out.task_error_m;
             }
             for i in 0..6 {
-                self.data.ctrl_mut()[twin.actuator[i]] = out.qd_radps[i];
+                self.data.ctrl_mut()[twin.index.actuator[i]] = out.qd_radps[i];
             }
             self.data.step();
             for con in self.data.contact() {

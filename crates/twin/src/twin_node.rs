@@ -11,20 +11,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use hrc_bus::{Lcm, now_utime};
-use hrc_control::{CellConfig, task_from_msg};
+use hrc_control::{BodyTracker, CellConfig, task_from_msg};
 use hrc_msgs::{channels, hrc};
 
 use crate::TwinError;
 use crate::predictor::{BodyState, PredictError, Prediction, PredictionSpec, Predictor, Reason, Snapshot};
-
-#[derive(Debug, Clone)]
-struct TrackedBody {
-    name: String,
-    utime: Option<i64>,
-    position_m: [f64; 3],
-    quaternion_wxyz: [f64; 4],
-    velocity_mps: [f64; 3],
-}
 
 /// The twin's synchronised view of the cell.
 #[derive(Debug, Clone)]
@@ -32,7 +23,7 @@ pub struct TwinSync {
     state_utime: Option<i64>,
     q_rad: [f64; 6],
     qd_radps: [f64; 6],
-    bodies: Vec<TrackedBody>,
+    bodies: Vec<BodyTracker>,
     max_state_age_s: f64,
     max_body_age_s: Vec<f64>,
 }
@@ -47,16 +38,7 @@ impl TwinSync {
             state_utime: None,
             q_rad: [0.0; 6],
             qd_radps: [0.0; 6],
-            bodies: names
-                .into_iter()
-                .map(|name| TrackedBody {
-                    name,
-                    utime: None,
-                    position_m: [0.0; 3],
-                    quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
-                    velocity_mps: [0.0; 3],
-                })
-                .collect(),
+            bodies: names.iter().map(|n| BodyTracker::new(n)).collect(),
             max_state_age_s: f64::from(cfg.watchdog.state_timeout_periods) * cfg.cbf.dt_s * 10.0,
             max_body_age_s: ages,
         }
@@ -72,27 +54,13 @@ impl TwinSync {
     }
 
     /// Takes a mocap frame: bodies by name, velocity from successive positions
-    /// (low-passed, time constant 25 ms). Lost or non-finite bodies are not updated.
+    /// ([`BodyTracker`], the controller's own tracker). Lost or non-finite bodies are not
+    /// updated.
     pub fn on_mocap(&mut self, f: &hrc::MocapFrame, now_utime: i64) {
         for b in &f.bodies {
-            let Some(t) = self.bodies.iter_mut().find(|t| t.name == b.name) else { continue };
-            let finite = b.position_m.iter().chain(b.quaternion_wxyz.iter()).all(|v| v.is_finite());
-            if !finite || !b.tracking_valid {
-                continue;
+            if let Some(t) = self.bodies.iter_mut().find(|t| t.name == b.name) {
+                t.update(now_utime, b);
             }
-            if let Some(prev) = t.utime {
-                let dt = (now_utime - prev) as f64 * 1e-6;
-                if dt > 1e-4 {
-                    let a = (dt / 0.025).min(1.0);
-                    for i in 0..3 {
-                        let raw = (b.position_m[i] - t.position_m[i]) / dt;
-                        t.velocity_mps[i] += (raw - t.velocity_mps[i]) * a;
-                    }
-                }
-            }
-            t.position_m = b.position_m;
-            t.quaternion_wxyz = b.quaternion_wxyz;
-            t.utime = Some(now_utime);
         }
     }
 
@@ -103,11 +71,7 @@ impl TwinSync {
 
     /// Age of a tracked body's newest pose, s (∞ if never seen or unknown).
     pub fn body_age_s(&self, name: &str, now_utime: i64) -> f64 {
-        self.bodies
-            .iter()
-            .find(|b| b.name == name)
-            .and_then(|b| b.utime)
-            .map_or(f64::INFINITY, |t| (now_utime - t) as f64 * 1e-6)
+        self.bodies.iter().find(|b| b.name == name).map_or(f64::INFINITY, |b| b.age_s(now_utime))
     }
 
     /// What is stale now, or `None` if the twin is in sync.
@@ -143,9 +107,9 @@ impl TwinSync {
                 .iter()
                 .map(|b| BodyState {
                     name: b.name.clone(),
-                    position_m: b.position_m,
+                    position_m: b.position.into(),
                     quaternion_wxyz: b.quaternion_wxyz,
-                    velocity_mps: b.velocity_mps,
+                    velocity_mps: b.velocity.into(),
                 })
                 .collect(),
         }
