@@ -26,8 +26,13 @@ use crate::config::CellConfig;
 pub struct ControlTask {
     /// Task id from the decision layer (0: none).
     pub task_id: i64,
-    /// TCP goal, world frame (`None`: hold).
+    /// TCP goal, world frame (`None`: hold or stop).
     pub goal_world_m: Option<Point3<f64>>,
+    /// `KIND_NONE`: a stop. The command is zero from the first tick, without the QP and
+    /// without the acceleration bound; the robot ramps down with the command's
+    /// acceleration. `KIND_HOLD` instead keeps every barrier active (the arm still gives
+    /// way to a moving obstacle).
+    pub stop: bool,
     /// Reached when the TCP is this close, m.
     pub tolerance_m: f64,
     /// Joint speed scale, (0, 1].
@@ -56,8 +61,19 @@ impl std::error::Error for TaskRejection {}
 /// Converts and checks an `active_task_t` against the configuration.
 pub fn task_from_msg(cfg: &CellConfig, msg: &hrc::ActiveTask) -> Result<ControlTask, TaskRejection> {
     let reject = |reason: String| TaskRejection { task_id: msg.task_id, reason };
+    if msg.kind == hrc::ActiveTask::KIND_NONE {
+        // A stop is always taken, whatever else the message says.
+        return Ok(ControlTask {
+            task_id: msg.task_id,
+            goal_world_m: None,
+            stop: true,
+            tolerance_m: 0.0,
+            speed_scale: 1.0,
+            clearance_m: cfg.obstacles.iter().map(|o| o.clearance_m).collect(),
+        });
+    }
     let goal = match msg.kind {
-        hrc::ActiveTask::KIND_NONE | hrc::ActiveTask::KIND_HOLD => None,
+        hrc::ActiveTask::KIND_HOLD => None,
         hrc::ActiveTask::KIND_POSITION | hrc::ActiveTask::KIND_HOME => {
             if msg.frame != "world" {
                 return Err(reject(format!("unknown frame {:?}; goals are given in \"world\"", msg.frame)));
@@ -128,6 +144,7 @@ pub fn task_from_msg(cfg: &CellConfig, msg: &hrc::ActiveTask) -> Result<ControlT
     Ok(ControlTask {
         task_id: msg.task_id,
         goal_world_m: goal,
+        stop: false,
         tolerance_m: if goal.is_some() { msg.goal_tolerance_m } else { 0.0 },
         speed_scale: s,
         clearance_m: clearance,
@@ -247,6 +264,7 @@ impl ControllerNode {
             task: ControlTask {
                 task_id: 0,
                 goal_world_m: None,
+                stop: false,
                 tolerance_m: 0.0,
                 speed_scale: 1.0,
                 clearance_m: cfg.obstacles.iter().map(|o| o.clearance_m).collect(),
@@ -382,6 +400,18 @@ impl ControllerNode {
                 hrc::JointVelocityCommand::REASON_WATCHDOG_ZERO
             };
             return self.finish(now_utime, state_seq, Vector6::zeros(), flags, None, reason);
+        }
+        if self.task.stop {
+            // A stop: zero now, and the acceleration bound starts again from rest.
+            self.ctl.set_previous_command(&Vector6::zeros());
+            return self.finish(
+                now_utime,
+                state_seq,
+                Vector6::zeros(),
+                flags,
+                None,
+                hrc::JointVelocityCommand::REASON_STOPPED,
+            );
         }
         let spec = TaskSpec { goal_world_m: self.task.goal_world_m, speed_scale: self.task.speed_scale };
         let start = Instant::now();

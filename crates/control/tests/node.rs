@@ -179,3 +179,41 @@ fn bad_tasks_are_rejected_and_the_previous_task_stays() {
     assert_eq!(status.flags & hrc::ControlStatus::FLAG_TASK_REJECTED, 0);
     assert!(status.message.is_empty());
 }
+
+#[test]
+fn a_stop_task_commands_zero_at_once_and_hold_decelerates() {
+    // Accelerate for a while so the acceleration bound would matter.
+    let moving = |n: &mut ControllerNode| {
+        n.on_task(&task(1, [-0.6, -0.4, 0.1])).expect("valid task");
+        let mut t = 0;
+        for i in 0..50 {
+            t = i * 2 * MS;
+            n.on_state(&state(i, HOME), t);
+            n.on_mocap(&mocap(), t);
+            n.tick(t);
+        }
+        t
+    };
+    let mut n = node();
+    let t = moving(&mut n);
+    let stop = hrc::ActiveTask { task_id: 2, kind: hrc::ActiveTask::KIND_NONE, ..Default::default() };
+    n.on_task(&stop).expect("a stop is always accepted");
+    n.on_state(&state(60, HOME), t + 2 * MS);
+    n.on_mocap(&mocap(), t + 2 * MS);
+    let (cmd, status) = n.tick(t + 2 * MS);
+    assert_eq!(cmd.qd_radps, [0.0; 6], "zero on the first tick after the stop");
+    assert_eq!(cmd.reason, hrc::JointVelocityCommand::REASON_STOPPED);
+    assert_ne!(status.flags & hrc::ControlStatus::FLAG_ZERO_COMMAND, 0);
+    assert_eq!(status.task_id, 2);
+
+    // A hold instead keeps the barriers and the acceleration bound: it slows down.
+    let mut n = node();
+    let t = moving(&mut n);
+    let hold = hrc::ActiveTask { task_id: 3, kind: hrc::ActiveTask::KIND_HOLD, speed_scale: 1.0, ..Default::default() };
+    n.on_task(&hold).expect("valid");
+    n.on_state(&state(60, HOME), t + 2 * MS);
+    n.on_mocap(&mocap(), t + 2 * MS);
+    let (cmd, _) = n.tick(t + 2 * MS);
+    assert_eq!(cmd.reason, hrc::JointVelocityCommand::REASON_TRACKING);
+    assert!(cmd.qd_radps.iter().any(|v| v.abs() > 1e-3), "a hold ramps down: {:?}", cmd.qd_radps);
+}
