@@ -8,6 +8,7 @@ mod nodes;
 mod predict;
 mod reach;
 mod spy;
+mod up;
 
 use clap::{Parser, Subcommand};
 
@@ -30,6 +31,10 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run the whole cell in one process: simulated UR10e and mocap, controller, twin,
+    /// decision layer, Alexa skill endpoint and speech, on the embedded paper job.
+    /// `--scripted` adds a simulated operator that talks to the endpoint over HTTP.
+    Up(up::UpArgs),
     /// Start lcm-spy with every project type decodable (builds the type jar first).
     Spy(spy::SpyArgs),
     /// Record, replay or inspect LCM logs.
@@ -61,6 +66,7 @@ enum Command {
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Up(args) => up::run(cli.lcm_url.as_deref(), &args),
         Command::Spy(args) => spy::run(cli.lcm_url.as_deref(), &args),
         Command::Log(cmd) => logs::run(cli.lcm_url.as_deref(), &cmd),
         Command::BusCheck(args) => buscheck::run(cli.lcm_url.as_deref(), &args),

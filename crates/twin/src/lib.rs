@@ -9,6 +9,7 @@
 //! - [`twin_node`]: the twin kept in sync from the bus, answering prediction requests;
 //! - [`sim_node`]: the simulated robot on the bus.
 
+pub mod job;
 pub mod plant;
 pub mod predictor;
 pub mod scenario;

@@ -1,0 +1,382 @@
+//! The decision layer on the bus: wire messages in, [`hrc_decision::Machine`] events,
+//! actions out as wire messages. Timers run on an explicit clock (`now_utime`).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use hrc_bus::{BusError, Lcm, now_utime};
+use hrc_control::CellConfig;
+use hrc_decision::{
+    Action, Alternative, ControlFeedback, Event, Limit, Machine, Mode, Motion, Phase, PredictionOutcome, Timer,
+    UtteranceKind,
+};
+use hrc_msgs::{channels, hrc};
+
+use hrc_comms::intents;
+
+/// Prediction settings of every check.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CheckSettings {
+    /// Simulated window, s.
+    pub horizon_s: f64,
+    /// Alternatives asked for.
+    pub max_alternatives: i8,
+}
+
+/// A message the node wants published.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outgoing {
+    /// On `HRC_ACTIVE_TASK`.
+    Task(hrc::ActiveTask),
+    /// On `HRC_PREDICTION_REQUEST`.
+    Prediction(hrc::PredictionRequest),
+    /// On `HRC_ROBOT_UTTERANCE`.
+    Utterance(hrc::RobotUtterance),
+}
+
+/// The decision node: the machine, its timers, and the conversion at the edge.
+#[derive(Debug)]
+pub struct DecisionNode {
+    machine: Machine,
+    cfg: CellConfig,
+    check: CheckSettings,
+    timers: Vec<(i64, Timer)>,
+    utterance_id: i64,
+    state_seq: i64,
+    /// The last (task id, reached, stalled) passed on, so 500 Hz statuses become events
+    /// only on change.
+    last_feedback: (i64, bool, bool),
+    /// Statuses in a row that report a rejected task while another id is in force.
+    rejected_for: u32,
+    /// The newest task sent (re-sent until the controller reports it).
+    last_task: Option<hrc::ActiveTask>,
+    task_seen: bool,
+}
+
+impl DecisionNode {
+    /// A node around `machine`.
+    pub fn new(machine: Machine, cfg: CellConfig, check: CheckSettings) -> DecisionNode {
+        DecisionNode {
+            machine,
+            cfg,
+            check,
+            timers: Vec::new(),
+            utterance_id: now_utime() * 10,
+            state_seq: 0,
+            last_feedback: (0, false, false),
+            rejected_for: 0,
+            last_task: None,
+            task_seen: false,
+        }
+    }
+
+    /// The machine.
+    pub fn machine(&self) -> &Machine {
+        &self.machine
+    }
+
+    /// An operator request.
+    pub fn on_request(&mut self, msg: &hrc::OperatorRequest, now: i64) -> Vec<Outgoing> {
+        let command = intents::command(msg);
+        self.feed(Event::Request { id: msg.request_id, command }, now)
+    }
+
+    /// A prediction result.
+    pub fn on_prediction(&mut self, msg: &hrc::PredictionResult, now: i64) -> Vec<Outgoing> {
+        let alternatives = msg
+            .alternatives
+            .iter()
+            .filter(|a| a.feasible)
+            .map(|a| Alternative {
+                speed_scale: a.speed_scale,
+                relaxed: a
+                    .limits
+                    .iter()
+                    .filter(|l| l.relaxed && l.name.starts_with("clearance:"))
+                    .map(|l| Limit { name: l.name.clone(), value: l.value })
+                    .collect(),
+                time_to_goal_s: (a.time_to_goal_s >= 0.0).then_some(a.time_to_goal_s),
+                explanation: a.explanation.clone(),
+            })
+            .collect();
+        let outcome = PredictionOutcome {
+            check_id: msg.request_id,
+            feasible: msg.feasible,
+            reason: msg.reason.clone(),
+            time_to_goal_s: (msg.time_to_goal_s >= 0.0).then_some(msg.time_to_goal_s),
+            alternatives,
+        };
+        self.feed(Event::Predicted(outcome), now)
+    }
+
+    /// A control status (500 Hz): passed on when something changed for the task in force.
+    pub fn on_status(&mut self, msg: &hrc::ControlStatus, now: i64) -> Vec<Outgoing> {
+        let expected = self.last_task.as_ref().map_or(0, |t| t.task_id);
+        if msg.task_id == expected {
+            self.task_seen = true;
+            self.rejected_for = 0;
+            let key = (msg.task_id, msg.task_reached, msg.stalled);
+            if key != self.last_feedback && (msg.task_reached || msg.stalled) {
+                self.last_feedback = key;
+                let fb = ControlFeedback {
+                    task_id: msg.task_id,
+                    reached: msg.task_reached,
+                    stalled: msg.stalled,
+                    rejected: None,
+                };
+                return self.feed(Event::Control(fb), now);
+            }
+            if !msg.task_reached && !msg.stalled {
+                self.last_feedback = key;
+            }
+        } else if msg.flags & hrc::ControlStatus::FLAG_TASK_REJECTED != 0 && expected != 0 {
+            // The controller keeps its old task when it refuses a new one.
+            self.rejected_for += 1;
+            if self.rejected_for == 3 {
+                let fb = ControlFeedback {
+                    task_id: expected,
+                    reached: false,
+                    stalled: false,
+                    rejected: Some(msg.message.clone()),
+                };
+                return self.feed(Event::Control(fb), now);
+            }
+        }
+        Vec::new()
+    }
+
+    /// Fires due timers; re-sends the newest task until the controller has it.
+    pub fn on_tick(&mut self, now: i64) -> Vec<Outgoing> {
+        let mut out = Vec::new();
+        if !self.task_seen
+            && let Some(t) = &self.last_task
+        {
+            out.push(Outgoing::Task(t.clone()));
+        }
+        let due: Vec<Timer> = self.timers.iter().filter(|(t, _)| *t <= now).map(|(_, timer)| *timer).collect();
+        self.timers.retain(|(t, _)| *t > now);
+        for timer in due {
+            out.extend(self.feed(Event::Timeout(timer), now));
+        }
+        out
+    }
+
+    /// The decision state message.
+    pub fn state_msg(&mut self, now: i64) -> hrc::DecisionState {
+        let v = self.machine.view();
+        self.state_seq += 1;
+        hrc::DecisionState {
+            utime: now,
+            seq: self.state_seq,
+            state: phase_code(v.phase),
+            mode: if v.mode == Mode::OneWay {
+                hrc::DecisionState::MODE_ONE_WAY
+            } else {
+                hrc::DecisionState::MODE_BIDIRECTIONAL
+            },
+            job: v.job,
+            task_index: v.task_index.map_or(-1, |i| i as i16),
+            num_tasks: v.num_tasks as i16,
+            queued: v.queued as i16,
+            active_task_id: v.active_task_id,
+            pending_proposal_id: v.pending_proposal_id,
+            detail: v.detail,
+        }
+    }
+
+    fn feed(&mut self, event: Event, now: i64) -> Vec<Outgoing> {
+        let actions = self.machine.handle(event);
+        let mut out = Vec::with_capacity(actions.len());
+        for a in actions {
+            match a {
+                Action::Say(u) => {
+                    self.utterance_id += 1;
+                    out.push(Outgoing::Utterance(hrc::RobotUtterance {
+                        utime: now,
+                        utterance_id: self.utterance_id,
+                        reply_to: u.reply_to.unwrap_or(0),
+                        kind: match u.kind {
+                            UtteranceKind::Reply => hrc::RobotUtterance::KIND_REPLY,
+                            UtteranceKind::Proposal => hrc::RobotUtterance::KIND_PROPOSAL,
+                            UtteranceKind::Announcement => hrc::RobotUtterance::KIND_ANNOUNCEMENT,
+                        },
+                        text: u.text,
+                        expects_answer: u.kind == UtteranceKind::Proposal,
+                        proposal_id: u.proposal_id.unwrap_or(0),
+                    }));
+                }
+                Action::Move { task_id, motion } => out.push(self.task(self.active_task(task_id, &motion, now))),
+                Action::Hold { task_id } => {
+                    let t = hrc::ActiveTask {
+                        utime: now,
+                        task_id,
+                        kind: hrc::ActiveTask::KIND_HOLD,
+                        label: "hold".into(),
+                        frame: "world".into(),
+                        speed_scale: 1.0,
+                        ..Default::default()
+                    };
+                    out.push(self.task(t));
+                }
+                Action::Stop { task_id } => {
+                    let t = hrc::ActiveTask {
+                        utime: now,
+                        task_id,
+                        kind: hrc::ActiveTask::KIND_NONE,
+                        label: "stop".into(),
+                        frame: "world".into(),
+                        speed_scale: 1.0,
+                        ..Default::default()
+                    };
+                    out.push(self.task(t));
+                }
+                Action::Check { check_id, motion, allow_relaxation } => {
+                    out.push(Outgoing::Prediction(hrc::PredictionRequest {
+                        utime: now,
+                        request_id: check_id,
+                        task: self.active_task(check_id, &motion, now),
+                        horizon_s: self.check.horizon_s,
+                        allow_relaxation,
+                        max_alternatives: self.check.max_alternatives,
+                    }));
+                }
+                Action::StartTimer { timer, after_s } => {
+                    self.timers.push((now + (after_s * 1e6) as i64, timer));
+                }
+            }
+        }
+        out
+    }
+
+    fn task(&mut self, t: hrc::ActiveTask) -> Outgoing {
+        self.last_task = Some(t.clone());
+        self.task_seen = false;
+        self.rejected_for = 0;
+        Outgoing::Task(t)
+    }
+
+    /// The wire form of a motion: every limit with its value in force.
+    fn active_task(&self, task_id: i64, m: &Motion, now: i64) -> hrc::ActiveTask {
+        let mut limits: Vec<hrc::LimitSetting> = self
+            .cfg
+            .obstacles
+            .iter()
+            .map(|o| {
+                let name = format!("clearance:{}", o.body);
+                let value = m.relaxed.iter().find(|l| l.name == name).map_or(o.clearance_m, |l| l.value);
+                hrc::LimitSetting {
+                    name,
+                    relaxable: o.relaxable,
+                    relaxed: value < o.clearance_m,
+                    nominal: o.clearance_m,
+                    value,
+                }
+            })
+            .collect();
+        limits.push(hrc::LimitSetting {
+            name: "speed_scale".into(),
+            relaxable: true,
+            relaxed: m.speed_scale < 1.0,
+            nominal: 1.0,
+            value: m.speed_scale,
+        });
+        hrc::ActiveTask {
+            utime: now,
+            task_id,
+            kind: if m.home { hrc::ActiveTask::KIND_HOME } else { hrc::ActiveTask::KIND_POSITION },
+            label: m.label.clone(),
+            frame: "world".into(),
+            goal_m: m.goal_world_m,
+            goal_tolerance_m: m.tolerance_m,
+            speed_scale: m.speed_scale,
+            d_min_m: 0.0,
+            num_limits: limits.len() as i16,
+            limits,
+        }
+    }
+}
+
+/// The wire code of a phase.
+pub fn phase_code(p: Phase) -> i8 {
+    match p {
+        Phase::Start => hrc::DecisionState::STATE_START,
+        Phase::Home => hrc::DecisionState::STATE_HOME,
+        Phase::Idle => hrc::DecisionState::STATE_IDLE,
+        Phase::Check => hrc::DecisionState::STATE_CHECK,
+        Phase::Propose => hrc::DecisionState::STATE_PROPOSE,
+        Phase::Execute => hrc::DecisionState::STATE_EXECUTE,
+        Phase::Paused => hrc::DecisionState::STATE_PAUSED,
+        Phase::Stopped => hrc::DecisionState::STATE_STOPPED,
+        Phase::Blocked => hrc::DecisionState::STATE_BLOCKED,
+        Phase::JobEnd => hrc::DecisionState::STATE_JOB_END,
+    }
+}
+
+/// Publishes what the node produced.
+pub fn publish(lcm: &Lcm, out: &[Outgoing]) -> Result<(), BusError> {
+    for o in out {
+        match o {
+            Outgoing::Task(t) => lcm.publish(channels::ACTIVE_TASK, t)?,
+            Outgoing::Prediction(p) => lcm.publish(channels::PREDICTION_REQUEST, p)?,
+            Outgoing::Utterance(u) => lcm.publish(channels::ROBOT_UTTERANCE, u)?,
+        }
+    }
+    Ok(())
+}
+
+/// Runs the decision node on `lcm` until `stop`; the state is published on every change
+/// and at 2 Hz. `on_state` sees every published state (progress output, tests).
+pub fn run_decision(
+    lcm: &Lcm,
+    node: &mut DecisionNode,
+    stop: &AtomicBool,
+    mut on_state: impl FnMut(&hrc::DecisionState, &DecisionNode),
+) -> Result<(), BusError> {
+    let requests = lcm.subscribe::<hrc::OperatorRequest>(channels::OPERATOR_REQUEST, 256)?;
+    let results = lcm.subscribe::<hrc::PredictionResult>(channels::PREDICTION_RESULT, 64)?;
+    let statuses = lcm.subscribe::<hrc::ControlStatus>(channels::CONTROL_STATUS, 1024)?;
+    let mut last_state: Option<(i8, i16, i16, i64, i64)> = None;
+    let mut last_publish = 0i64;
+    while !stop.load(Ordering::Relaxed) {
+        // Wake at least every 10 ms for the timers and the task re-send.
+        let first = requests.recv_timeout(Duration::from_millis(10))?;
+        let now = now_utime();
+        let mut out = Vec::new();
+        if let Some(Ok(r)) = first {
+            out.extend(node.on_request(&r.msg, now));
+        }
+        while let Some(r) = requests.try_recv() {
+            if let Ok(r) = r {
+                out.extend(node.on_request(&r.msg, now));
+            }
+        }
+        while let Some(r) = results.try_recv() {
+            if let Ok(r) = r {
+                out.extend(node.on_prediction(&r.msg, now));
+            }
+        }
+        while let Some(s) = statuses.try_recv() {
+            if let Ok(s) = s {
+                out.extend(node.on_status(&s.msg, now));
+            }
+        }
+        out.extend(node.on_tick(now));
+        publish(lcm, &out)?;
+        let v = node.machine().view();
+        let key = (
+            phase_code(v.phase),
+            v.task_index.map_or(-1, |i| i as i16),
+            v.queued as i16,
+            v.active_task_id,
+            v.pending_proposal_id,
+        );
+        if last_state != Some(key) || now - last_publish >= 500_000 {
+            let msg = node.state_msg(now);
+            lcm.publish(channels::DECISION_STATE, &msg)?;
+            on_state(&msg, node);
+            last_state = Some(key);
+            last_publish = now;
+        }
+    }
+    Ok(())
+}

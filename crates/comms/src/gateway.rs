@@ -1,0 +1,187 @@
+//! The communication layer's side of the bus: operator requests out, the decision
+//! layer's reply to each request back (matched by request id), and robot-initiated
+//! speech to whoever listens.
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex, PoisonError};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use hrc_bus::{BusError, Lcm, now_utime};
+use hrc_msgs::{channels, hrc};
+use tokio::sync::oneshot;
+
+enum Waiter {
+    Async(oneshot::Sender<hrc::RobotUtterance>),
+    Blocking(mpsc::Sender<hrc::RobotUtterance>),
+}
+
+type Waiters = Arc<Mutex<HashMap<i64, Waiter>>>;
+type Listeners = Arc<Mutex<Vec<mpsc::Sender<hrc::RobotUtterance>>>>;
+
+/// Sends operator requests and routes the replies. One router thread per gateway.
+pub struct BusGateway {
+    lcm: Lcm,
+    waiting: Waiters,
+    listeners: Listeners,
+    next_id: AtomicI64,
+    stop: Arc<AtomicBool>,
+    router: Option<JoinHandle<()>>,
+}
+
+impl std::fmt::Debug for BusGateway {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BusGateway").field("next_id", &self.next_id).finish_non_exhaustive()
+    }
+}
+
+/// The gateway could not start.
+#[derive(Debug)]
+pub enum GatewayError {
+    /// Subscribing failed.
+    Bus(BusError),
+    /// The router thread could not be spawned.
+    Thread(std::io::Error),
+}
+
+impl std::fmt::Display for GatewayError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            GatewayError::Bus(e) => write!(f, "bus: {e}"),
+            GatewayError::Thread(e) => write!(f, "cannot start the speech router: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for GatewayError {}
+
+impl From<BusError> for GatewayError {
+    fn from(e: BusError) -> Self {
+        GatewayError::Bus(e)
+    }
+}
+
+/// A request as the communication layer knows it.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Ask {
+    /// `"alexa"`, `"shell"`, `"scripted"`.
+    pub channel: String,
+    /// The voice session, if any.
+    pub session_id: String,
+    /// Intent name.
+    pub intent: String,
+    /// Slots: (name, value heard, resolved id).
+    pub slots: Vec<(String, String, String)>,
+    /// Raw text, when known.
+    pub text: String,
+}
+
+impl BusGateway {
+    /// A gateway on `lcm`. Request ids start from the clock so that two gateways (a
+    /// shell and the voice endpoint) do not collide.
+    pub fn new(lcm: &Lcm) -> Result<BusGateway, GatewayError> {
+        let utterances = lcm.subscribe::<hrc::RobotUtterance>(channels::ROBOT_UTTERANCE, 256)?;
+        let waiting: Waiters = Arc::default();
+        let listeners: Listeners = Arc::default();
+        let stop = Arc::new(AtomicBool::new(false));
+        let router = {
+            let (waiting, listeners, stop) = (waiting.clone(), listeners.clone(), stop.clone());
+            std::thread::Builder::new()
+                .name("speech-router".into())
+                .spawn(move || {
+                    while !stop.load(Ordering::Relaxed) {
+                        let Ok(Some(Ok(u))) = utterances.recv_timeout(Duration::from_millis(50)) else { continue };
+                        let u = u.msg;
+                        if u.reply_to != 0 {
+                            let w = waiting.lock().unwrap_or_else(PoisonError::into_inner).remove(&u.reply_to);
+                            match w {
+                                Some(Waiter::Async(tx)) => drop(tx.send(u.clone())),
+                                Some(Waiter::Blocking(tx)) => drop(tx.send(u.clone())),
+                                None => {}
+                            }
+                        }
+                        let mut l = listeners.lock().unwrap_or_else(PoisonError::into_inner);
+                        l.retain(|tx| tx.send(u.clone()).is_ok());
+                    }
+                })
+                .map_err(GatewayError::Thread)?
+        };
+        Ok(BusGateway {
+            lcm: lcm.clone(),
+            waiting,
+            listeners,
+            next_id: AtomicI64::new(now_utime().saturating_mul(1000)),
+            stop,
+            router: Some(router),
+        })
+    }
+
+    /// Every utterance from now on (replies to anyone, proposals, announcements).
+    pub fn listen(&self) -> mpsc::Receiver<hrc::RobotUtterance> {
+        let (tx, rx) = mpsc::channel();
+        self.listeners.lock().unwrap_or_else(PoisonError::into_inner).push(tx);
+        rx
+    }
+
+    fn message(&self, ask: &Ask) -> hrc::OperatorRequest {
+        let slots: Vec<hrc::Slot> = ask
+            .slots
+            .iter()
+            .take(i8::MAX as usize)
+            .map(|(n, v, r)| hrc::Slot { name: n.clone(), value: v.clone(), resolved_id: r.clone() })
+            .collect();
+        hrc::OperatorRequest {
+            utime: now_utime(),
+            request_id: self.next_id.fetch_add(1, Ordering::Relaxed) + 1,
+            channel: ask.channel.clone(),
+            session_id: ask.session_id.clone(),
+            intent: ask.intent.clone(),
+            num_slots: slots.len() as i8,
+            slots,
+            text: ask.text.clone(),
+        }
+    }
+
+    /// Publishes the request and waits up to `timeout` for its reply.
+    pub async fn ask(&self, ask: &Ask, timeout: Duration) -> Result<Option<hrc::RobotUtterance>, BusError> {
+        let msg = self.message(ask);
+        let (tx, rx) = oneshot::channel();
+        self.waiting.lock().unwrap_or_else(PoisonError::into_inner).insert(msg.request_id, Waiter::Async(tx));
+        if let Err(e) = self.lcm.publish(channels::OPERATOR_REQUEST, &msg) {
+            self.forget(msg.request_id);
+            return Err(e);
+        }
+        let reply = tokio::time::timeout(timeout, rx).await.ok().and_then(Result::ok);
+        self.forget(msg.request_id);
+        Ok(reply)
+    }
+
+    /// [`BusGateway::ask`] for threads without a runtime (the text channel).
+    pub fn ask_blocking(&self, ask: &Ask, timeout: Duration) -> Result<Option<hrc::RobotUtterance>, BusError> {
+        let msg = self.message(ask);
+        let (tx, rx) = mpsc::channel();
+        self.waiting.lock().unwrap_or_else(PoisonError::into_inner).insert(msg.request_id, Waiter::Blocking(tx));
+        if let Err(e) = self.lcm.publish(channels::OPERATOR_REQUEST, &msg) {
+            self.forget(msg.request_id);
+            return Err(e);
+        }
+        let reply = rx.recv_timeout(timeout).ok();
+        self.forget(msg.request_id);
+        Ok(reply)
+    }
+
+    fn forget(&self, id: i64) {
+        self.waiting.lock().unwrap_or_else(PoisonError::into_inner).remove(&id);
+    }
+}
+
+impl Drop for BusGateway {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.router.take() {
+            let _ = t.join();
+        }
+    }
+}

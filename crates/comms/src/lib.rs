@@ -1,0 +1,20 @@
+//! The communication layer (paper sec. III, DESIGN.md §5).
+//!
+//! - [`endpoint`]: the Alexa custom-skill web endpoint on hyper, with request
+//!   verification on by default (`hrc-alexa-verify`);
+//! - [`alexa`]: the request and response JSON;
+//! - [`intents`]: the vocabulary shared by the skill, the text channel and the decision
+//!   node (intent names, slots, the mapping to decision commands, the text parser);
+//! - [`gateway`]: [`BusGateway`], operator requests on the bus and their replies;
+//! - [`sinks`]: robot-initiated speech (console, espeak-ng).
+
+pub mod alexa;
+pub mod client;
+pub mod endpoint;
+pub mod gateway;
+pub mod intents;
+pub mod signer;
+pub mod sinks;
+
+pub use endpoint::{EndpointConfig, EndpointStats, serve};
+pub use gateway::{Ask, BusGateway, GatewayError};
