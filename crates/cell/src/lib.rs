@@ -2,9 +2,12 @@
 //!
 //! - [`decision_node`]: [`DecisionNode`] (wire messages ⇄ machine events and actions,
 //!   timers on an explicit clock) and [`run_decision`], its loop;
+//! - [`cell`]: [`cell::run_cell`], every node of the cell in one process (`hrc up`,
+//!   the end-to-end tests);
 //! - [`operator`]: a simulated operator that runs a job through the voice endpoint over
 //!   HTTP and answers proposals, with a transcript.
 
+pub mod cell;
 pub mod decision_node;
 pub mod operator;
 

@@ -179,7 +179,6 @@ async fn answer(s: &Shared, request: AlexaRequest) -> Value {
         RequestKind::Launch => (intents::names::LAUNCH.to_owned(), Vec::new(), true),
         RequestKind::Intent { name, slots } => (name, slots, false),
     };
-    let ending = intent == intents::names::STOP || intent == intents::names::CANCEL;
     let ask = Ask {
         channel: "alexa".into(),
         session_id: request.session_id,
@@ -190,7 +189,8 @@ async fn answer(s: &Shared, request: AlexaRequest) -> Value {
     match s.gateway.ask(&ask, s.cfg.reply_timeout).await {
         Ok(Some(u)) if u.expects_answer => alexa::speak(&u.text, Some(PROPOSAL_REPROMPT), false),
         Ok(Some(u)) if launch => alexa::speak(&u.text, Some(LAUNCH_REPROMPT), false),
-        Ok(Some(u)) => alexa::speak(&u.text, None, !ending),
+        // A plain answer ends the session; the operator speaks again with the wake word.
+        Ok(Some(u)) => alexa::speak(&u.text, None, false),
         Ok(None) => {
             s.stats.reply_timeouts.fetch_add(1, Ordering::Relaxed);
             alexa::speak(NO_REPLY, None, true)

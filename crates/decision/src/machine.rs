@@ -200,7 +200,7 @@ impl Machine {
 
     fn describe(&self) -> String {
         match self.phase {
-            Phase::Start => "The job has not started.".into(),
+            Phase::Start => words::NOT_STARTED.into(),
             Phase::Home => "I am moving to the home position.".into(),
             Phase::Idle => match self.retry {
                 Some(c) => format!("I am waiting; {} is not done yet.", self.step_label(c)),

@@ -118,6 +118,10 @@ pub struct Rollout {
     pub min_operator_distance_m: f64,
     /// Arm–object surface distance at the last step, per configured object, m.
     pub final_distance_m: Vec<f64>,
+    /// Arm–object surface distance at the first step, per configured object, m. An arm
+    /// that starts inside an object's clearance (after a relaxed motion) only has to
+    /// get no closer.
+    pub start_distance_m: Vec<f64>,
     /// Largest η needed per configured object (relaxed rollouts).
     pub max_eta: Vec<f64>,
     /// Contacts seen: (arm geom, other geom, time s), first occurrence of each pair.
@@ -432,7 +436,8 @@ impl Predictor {
             );
         }
         for (k, o) in self.cfg.obstacles.iter().enumerate() {
-            if r.min_distance_m[k] < spec.clearance_m[k] - TOL {
+            let start = r.start_distance_m.get(k).copied().unwrap_or(f64::INFINITY);
+            if r.min_distance_m[k] < spec.clearance_m[k].min(start) - TOL {
                 return (
                     false,
                     Reason::LimitViolated,
@@ -645,6 +650,7 @@ impl Default for Rollout {
             min_distance_m: Vec::new(),
             min_operator_distance_m: f64::INFINITY,
             final_distance_m: Vec::new(),
+            start_distance_m: Vec::new(),
             max_eta: Vec::new(),
             contacts: Vec::new(),
             joint_limit_violation_rad: 0.0,
@@ -717,6 +723,7 @@ impl<'m> Worker<'m> {
         let mut r = Rollout {
             min_distance_m: vec![f64::INFINITY; n_obj],
             final_distance_m: vec![f64::INFINITY; n_obj],
+            start_distance_m: vec![f64::INFINITY; n_obj],
             max_eta: vec![0.0; n_obj],
             trajectory_hash: 0xcbf2_9ce4_8422_2325,
             ..Rollout::default()
@@ -779,6 +786,9 @@ impl<'m> Worker<'m> {
                     RowKind::Operator => r.min_operator_distance_m = r.min_operator_distance_m.min(row.distance_m),
                     _ => {}
                 }
+            }
+            if k == 0 {
+                r.start_distance_m.clone_from(&r.final_distance_m);
             }
             for (j, e) in self.ctl.eta().iter().enumerate().skip(1).take(n_obj) {
                 r.max_eta[j - 1] = r.max_eta[j - 1].max(*e);
