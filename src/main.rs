@@ -8,6 +8,7 @@ mod nodes;
 mod predict;
 mod reach;
 mod spy;
+mod talk;
 mod up;
 
 use clap::{Parser, Subcommand};
@@ -35,6 +36,11 @@ enum Command {
     /// decision layer, Alexa skill endpoint and speech, on the embedded paper job.
     /// `--scripted` adds a simulated operator that talks to the endpoint over HTTP.
     Up(up::UpArgs),
+    /// Say one thing to the robot (the text channel) and print its reply.
+    Say(talk::SayArgs),
+    /// Talk to the robot interactively (the text channel, with history); prints what
+    /// the robot says on its own too.
+    Shell(talk::ShellArgs),
     /// Start lcm-spy with every project type decodable (builds the type jar first).
     Spy(spy::SpyArgs),
     /// Record, replay or inspect LCM logs.
@@ -67,6 +73,8 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Up(args) => up::run(cli.lcm_url.as_deref(), &args),
+        Command::Say(args) => talk::say(cli.lcm_url.as_deref(), &args),
+        Command::Shell(args) => talk::shell(cli.lcm_url.as_deref(), &args),
         Command::Spy(args) => spy::run(cli.lcm_url.as_deref(), &args),
         Command::Log(cmd) => logs::run(cli.lcm_url.as_deref(), &cmd),
         Command::BusCheck(args) => buscheck::run(cli.lcm_url.as_deref(), &args),

@@ -15,7 +15,7 @@ use hrc_bus::Lcm;
 use hrc_cell::cell::{CellOptions, run_cell};
 use hrc_cell::operator::{OperatorScript, Transcript};
 use hrc_comms::signer::LocalSigner;
-use hrc_comms::sinks::{ConsoleSink, EspeakSink, SpeechSink};
+use hrc_comms::sinks::{ConsoleSink, EspeakSink, HomeAssistantSink, SpeechSink};
 use hrc_decision::Mode;
 use hrc_twin::PlantConfig;
 use hrc_twin::job::{JobScenario, ScenarioMode};
@@ -40,6 +40,9 @@ pub enum SpeechArg {
     Console,
     /// Speak it with espeak-ng (or write WAV files with --speech-wav-dir).
     Espeak,
+    /// Send it to Home Assistant's notify service (an Echo through Alexa Media Player);
+    /// the access token comes from HRC_HA_TOKEN.
+    HomeAssistant,
     /// Do not speak it.
     None,
 }
@@ -56,6 +59,12 @@ pub struct UpArgs {
     /// for a real Echo).
     #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:8080")]
     voice_listen: SocketAddr,
+    /// Serve HTTPS with this PEM certificate chain (with --tls-key).
+    #[arg(long, value_name = "FILE")]
+    tls_cert: Option<PathBuf>,
+    /// The PEM private key of --tls-cert.
+    #[arg(long, value_name = "FILE")]
+    tls_key: Option<PathBuf>,
     /// Skill ids the endpoint accepts (comma-separated or repeated).
     #[arg(long = "skill-id", env = "HRC_SKILL_ID", value_delimiter = ',', value_name = "ID")]
     skill_ids: Vec<String>,
@@ -81,6 +90,18 @@ pub struct UpArgs {
     /// With --speech espeak: write one WAV file per utterance here instead of playing.
     #[arg(long, value_name = "DIR")]
     speech_wav_dir: Option<PathBuf>,
+    /// With --speech home-assistant: Home Assistant's address.
+    #[arg(long, value_name = "URL", default_value = "http://127.0.0.1:8123")]
+    ha_url: String,
+    /// With --speech home-assistant: the notify service.
+    #[arg(long, value_name = "SERVICE", default_value = "alexa_media")]
+    ha_service: String,
+    /// With --speech home-assistant: the target entities (comma-separated).
+    #[arg(long, value_name = "ENTITY", value_delimiter = ',')]
+    ha_target: Vec<String>,
+    /// With --speech home-assistant: the message type (announce or tts).
+    #[arg(long, value_name = "TYPE", default_value = "announce")]
+    ha_type: String,
     /// Realtime paces the plant on the wall clock; lockstep runs as fast as the
     /// controller answers.
     #[arg(long, value_enum, default_value_t = PaceArg::Realtime)]
@@ -143,6 +164,10 @@ fn sink(args: &UpArgs) -> anyhow::Result<Option<Box<dyn SpeechSink>>> {
         SpeechArg::Espeak => Some(Box::new(
             EspeakSink::new("espeak-ng".into(), args.speech_wav_dir.clone()).map_err(|e| anyhow::anyhow!("{e}"))?,
         )),
+        SpeechArg::HomeAssistant => Some(Box::new(
+            HomeAssistantSink::new(&args.ha_url, &args.ha_service, args.ha_target.clone(), &args.ha_type)
+                .map_err(|e| anyhow::anyhow!("{e}"))?,
+        )),
     })
 }
 
@@ -171,19 +196,30 @@ pub fn run(lcm_url: Option<&str>, args: &UpArgs) -> anyhow::Result<()> {
     let cfg = load_config(None)?;
     let verification = verification(args)?;
     let sink = sink(args)?;
+    let tls = match (&args.tls_cert, &args.tls_key) {
+        (Some(c), Some(k)) => {
+            Some(hrc_comms::tls_config(c, k).map_err(|e| anyhow::anyhow!("--tls-cert/--tls-key: {e}"))?)
+        }
+        (None, None) => None,
+        _ => bail!("give both --tls-cert and --tls-key, or neither"),
+    };
     let listener = std::net::TcpListener::bind(args.voice_listen)
         .with_context(|| format!("cannot listen on {} (--voice-listen)", args.voice_listen))?;
     let endpoint = listener.local_addr()?;
-    let lcm = Lcm::new(Some(lcm_url.unwrap_or("memq://")))?;
+    // Scripted, nothing needs to leave the process; otherwise the shell, lcm-spy and the
+    // other tools reach the cell on liblcm's default bus.
+    let lcm_url = lcm_url.or(args.scripted.then_some("memq://"));
+    let lcm = Lcm::new(lcm_url)?;
     let stop = Arc::new(AtomicBool::new(false));
     let transcript = Arc::new(Transcript::new(true));
     eprintln!(
-        "up: job {:?}, {} tasks, {} mode; voice endpoint http://{endpoint}/ (verification {}); bus {}",
+        "up: job {:?}, {} tasks, {} mode; voice endpoint {}://{endpoint}/ (verification {}); bus {}",
         scenario.name,
         scenario.tasks.len(),
         if mode == Mode::OneWay { "one-way" } else { "bidirectional" },
+        if tls.is_some() { "https" } else { "http" },
         verification.what,
-        lcm_url.unwrap_or("memq://")
+        lcm_url.unwrap_or("liblcm's default (udpm)")
     );
     let scripted = args.scripted.then(|| {
         let script = OperatorScript {
@@ -218,7 +254,11 @@ pub fn run(lcm_url: Option<&str>, args: &UpArgs) -> anyhow::Result<()> {
         plant: PlantConfig::ideal(),
         pace: if args.pace == PaceArg::Realtime { Pace::RealTime } else { Pace::Lockstep },
         twin_threads: args.twin_threads,
-        verifier: verification.verifier.clone(),
+        endpoint: {
+            let mut e = hrc_comms::EndpointConfig::new(verification.verifier.clone());
+            e.tls = tls;
+            e
+        },
         listener,
         sink,
         scripted,

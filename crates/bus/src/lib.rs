@@ -329,6 +329,8 @@ impl Lcm {
         match rc {
             r if r > 0 => Ok(true),
             0 => Ok(false),
+            // A signal (Ctrl-C handled elsewhere in the process) interrupted the wait.
+            _ if std::io::Error::last_os_error().kind() == std::io::ErrorKind::Interrupted => Ok(false),
             _ => Err(BusError::Handle),
         }
     }

@@ -9,7 +9,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, PoisonError, mpsc};
 use std::time::{Duration, Instant};
 
-use hrc_alexa_verify::Verifier;
 use hrc_bus::{Lcm, now_utime};
 use hrc_comms::signer::LocalSigner;
 use hrc_comms::sinks::{SpeechSink, is_robot_initiated};
@@ -41,8 +40,8 @@ pub struct CellOptions {
     pub pace: Pace,
     /// Worker threads of the twin.
     pub twin_threads: usize,
-    /// Request verification of the endpoint (`None`: off).
-    pub verifier: Option<Arc<Verifier>>,
+    /// The voice endpoint: request verification, limits, TLS.
+    pub endpoint: EndpointConfig,
     /// Where the endpoint listens (bound by the caller, so errors come early).
     pub listener: std::net::TcpListener,
     /// Robot-initiated speech.
@@ -118,7 +117,7 @@ pub fn run_cell(
         plant: plant_cfg,
         pace,
         twin_threads,
-        verifier,
+        endpoint: endpoint_cfg,
         listener,
         sink,
         scripted,
@@ -235,13 +234,8 @@ pub fn run_cell(
                             }
                         }
                     };
-                    let server = tokio::spawn(hrc_comms::serve(
-                        listener,
-                        EndpointConfig::new(verifier),
-                        gateway,
-                        endpoint_stats,
-                        shutdown,
-                    ));
+                    let server =
+                        tokio::spawn(hrc_comms::serve(listener, endpoint_cfg, gateway, endpoint_stats, shutdown));
                     wait_until_up(&lcm, &stop).await;
                     if let Some(tx) = ready {
                         let _ = tx.send(endpoint);

@@ -82,7 +82,7 @@ impl Cell {
             plant: PlantConfig::ideal(),
             pace: Pace::RealTime,
             twin_threads: 1,
-            verifier: Some(Arc::new(signer.verifier().expect("verifier"))),
+            endpoint: hrc_comms::EndpointConfig::new(Some(Arc::new(signer.verifier().expect("verifier")))),
             listener: std::net::TcpListener::bind("127.0.0.1:0").expect("bind"),
             sink: None,
             scripted: None,

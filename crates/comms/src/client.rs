@@ -22,9 +22,10 @@ pub async fn post(
         tokio::spawn(async move {
             let _ = conn.await;
         });
-        let mut req = http::Request::post(path)
-            .header(http::header::HOST, addr.to_string())
-            .header(http::header::CONTENT_TYPE, "application/json; charset=utf-8");
+        let mut req = http::Request::post(path).header(http::header::CONTENT_TYPE, "application/json; charset=utf-8");
+        if !headers.iter().any(|(k, _)| k.eq_ignore_ascii_case("host")) {
+            req = req.header(http::header::HOST, addr.to_string());
+        }
         for (k, v) in headers {
             req = req.header(*k, v);
         }

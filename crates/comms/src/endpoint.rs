@@ -36,6 +36,9 @@ pub struct EndpointConfig {
     pub read_timeout: Duration,
     /// Connections served at once; more wait to be accepted.
     pub max_connections: usize,
+    /// Serve HTTPS with this certificate and key (`None`: plain HTTP behind a
+    /// TLS-terminating tunnel or proxy).
+    pub tls: Option<Arc<tokio_rustls::rustls::ServerConfig>>,
 }
 
 impl std::fmt::Debug for EndpointConfig {
@@ -46,6 +49,7 @@ impl std::fmt::Debug for EndpointConfig {
             .field("max_body_bytes", &self.max_body_bytes)
             .field("read_timeout", &self.read_timeout)
             .field("max_connections", &self.max_connections)
+            .field("tls", &self.tls.is_some())
             .finish()
     }
 }
@@ -59,8 +63,38 @@ impl EndpointConfig {
             max_body_bytes: 64 * 1024,
             read_timeout: Duration::from_secs(10),
             max_connections: 64,
+            tls: None,
         }
     }
+}
+
+/// The TLS configuration of an HTTPS endpoint from a PEM certificate chain and a PEM
+/// private key (HTTP/1.1 only).
+pub fn tls_config(
+    cert_pem: &std::path::Path,
+    key_pem: &std::path::Path,
+) -> Result<Arc<tokio_rustls::rustls::ServerConfig>, String> {
+    use rustls_pki_types::pem::PemObject;
+    use rustls_pki_types::{CertificateDer, PrivateKeyDer};
+    let certs: Vec<CertificateDer<'static>> = CertificateDer::pem_file_iter(cert_pem)
+        .and_then(|it| it.collect::<Result<_, _>>())
+        .map_err(|e| format!("{}: {e}", cert_pem.display()))?;
+    if certs.is_empty() {
+        return Err(format!("{}: no certificate", cert_pem.display()));
+    }
+    let key = PrivateKeyDer::from_pem_file(key_pem).map_err(|e| format!("{}: {e}", key_pem.display()))?;
+    // rustls marks its ring provider deprecated (no post-quantum key exchange); the
+    // project stays off aws-lc-rs on purpose.
+    #[allow(deprecated)]
+    let provider = Arc::new(tokio_rustls::rustls::crypto::ring::default_provider());
+    let mut cfg = tokio_rustls::rustls::ServerConfig::builder_with_provider(provider)
+        .with_safe_default_protocol_versions()
+        .map_err(|e| e.to_string())?
+        .with_no_client_auth()
+        .with_single_cert(certs, key)
+        .map_err(|e| format!("certificate and key do not fit: {e}"))?;
+    cfg.alpn_protocols = vec![b"http/1.1".to_vec()];
+    Ok(Arc::new(cfg))
 }
 
 /// Counters of the endpoint.
@@ -202,6 +236,35 @@ async fn answer(s: &Shared, request: AlexaRequest) -> Value {
     }
 }
 
+/// One connection, HTTP/1.1, until it closes or the endpoint shuts down (then the
+/// request in flight is finished).
+async fn serve_io<I>(io: I, shared: Arc<Shared>, mut closing: watch::Receiver<bool>, read_timeout: Duration)
+where
+    I: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send + 'static,
+{
+    let service = service_fn(move |req| handle(shared.clone(), req));
+    let conn = hyper::server::conn::http1::Builder::new()
+        .timer(TokioTimer::new())
+        .header_read_timeout(read_timeout)
+        .serve_connection(TokioIo::new(io), service);
+    tokio::pin!(conn);
+    let closed = async move {
+        loop {
+            let now_closing = *closing.borrow();
+            if now_closing || closing.changed().await.is_err() {
+                break;
+            }
+        }
+    };
+    tokio::select! {
+        _ = conn.as_mut() => {}
+        _ = closed => {
+            conn.as_mut().graceful_shutdown();
+            let _ = conn.await;
+        }
+    }
+}
+
 /// Serves the endpoint on `listener` until `shutdown` completes, then lets the open
 /// connections finish their request.
 pub async fn serve(
@@ -213,6 +276,7 @@ pub async fn serve(
 ) -> std::io::Result<()> {
     let limit = Arc::new(Semaphore::new(cfg.max_connections.max(1)));
     let read_timeout = cfg.read_timeout;
+    let tls = cfg.tls.clone().map(tokio_rustls::TlsAcceptor::from);
     let shared = Arc::new(Shared { cfg, gateway, stats });
     let (closing_tx, closing_rx) = watch::channel(false);
     let mut tasks = tokio::task::JoinSet::new();
@@ -236,29 +300,18 @@ pub async fn serve(
         };
         let _ = stream.set_nodelay(true);
         let shared = shared.clone();
-        let mut closing = closing_rx.clone();
+        let closing = closing_rx.clone();
+        let tls = tls.clone();
         tasks.spawn(async move {
             let _permit = permit;
-            let service = service_fn(move |req| handle(shared.clone(), req));
-            let conn = hyper::server::conn::http1::Builder::new()
-                .timer(TokioTimer::new())
-                .header_read_timeout(read_timeout)
-                .serve_connection(TokioIo::new(stream), service);
-            tokio::pin!(conn);
-            let closed = async move {
-                loop {
-                    let now_closing = *closing.borrow();
-                    if now_closing || closing.changed().await.is_err() {
-                        break;
+            match tls {
+                None => serve_io(stream, shared, closing, read_timeout).await,
+                Some(acceptor) => match tokio::time::timeout(read_timeout, acceptor.accept(stream)).await {
+                    Ok(Ok(s)) => serve_io(s, shared, closing, read_timeout).await,
+                    Ok(Err(_)) | Err(_) => {
+                        shared.stats.bad_requests.fetch_add(1, Ordering::Relaxed);
                     }
-                }
-            };
-            tokio::select! {
-                _ = conn.as_mut() => {}
-                _ = closed => {
-                    conn.as_mut().graceful_shutdown();
-                    let _ = conn.await;
-                }
+                },
             }
         });
         while tasks.try_join_next().is_some() {}

@@ -180,6 +180,9 @@ pub fn parse_text(text: &str) -> (String, Vec<hrc::Slot>) {
     if words.is_empty() {
         return intent(names::FALLBACK);
     }
+    if words[0] == "why" {
+        return intent(names::WHY);
+    }
     if matches!(words[0], "yes" | "yeah" | "yep" | "sure" | "ok" | "okay") || phrase("go ahead") || phrase("do it") {
         return intent(names::YES);
     }
@@ -198,7 +201,7 @@ pub fn parse_text(text: &str) -> (String, Vec<hrc::Slot>) {
     if has("resume") {
         return intent(names::RESUME);
     }
-    if has("start") && (has("job") || words.len() == 1) {
+    if (has("start") || has("begin") || has("run")) && (has("job") || words.len() == 1) {
         return intent(names::START_JOB);
     }
     if let Some(n) = number_after(&["task", "part"]) {
@@ -219,7 +222,7 @@ pub fn parse_text(text: &str) -> (String, Vec<hrc::Slot>) {
     if has("home") {
         return intent(names::GO_HOME);
     }
-    if has("continue") || has("next") || phrase("carry on") || phrase("go on") {
+    if has("continue") || has("next") || phrase("carry on") || phrase("go on") || phrase("keep going") {
         return intent(names::CONTINUE);
     }
     if has("repeat") || phrase("say again") || phrase("say that again") {
@@ -228,7 +231,7 @@ pub fn parse_text(text: &str) -> (String, Vec<hrc::Slot>) {
     if has("why") {
         return intent(names::WHY);
     }
-    if has("status") || phrase("what are you doing") || phrase("what s going on") {
+    if has("status") || phrase("what are you doing") || phrase("going on") {
         return intent(names::STATUS);
     }
     if has("help") {

@@ -16,5 +16,5 @@ pub mod intents;
 pub mod signer;
 pub mod sinks;
 
-pub use endpoint::{EndpointConfig, EndpointStats, serve};
+pub use endpoint::{EndpointConfig, EndpointStats, serve, tls_config};
 pub use gateway::{Ask, BusGateway, GatewayError};

@@ -112,3 +112,111 @@ impl SpeechSink for EspeakSink {
         "espeak-ng"
     }
 }
+
+/// Home Assistant's REST API: `POST {base}/api/services/notify/{service}` with a
+/// long-lived access token, e.g. the Alexa Media Player integration's
+/// `notify.alexa_media` speaking on an Echo (`data.type = "announce"` or `"tts"`).
+#[derive(Debug)]
+pub struct HomeAssistantSink {
+    addr: std::net::SocketAddr,
+    host: String,
+    service: String,
+    targets: Vec<String>,
+    kind: String,
+    token: String,
+    rt: tokio::runtime::Runtime,
+}
+
+/// The environment variable that holds Home Assistant's access token.
+pub const HA_TOKEN_ENV: &str = "HRC_HA_TOKEN";
+
+impl HomeAssistantSink {
+    /// A sink for Home Assistant at `base_url` (`http://host:port`), notify service
+    /// `service` (e.g. `alexa_media`), `targets` (e.g. `media_player.echo_lab`) and
+    /// message type `kind` (`announce` or `tts`). The token comes from
+    /// [`HA_TOKEN_ENV`].
+    pub fn new(
+        base_url: &str,
+        service: &str,
+        targets: Vec<String>,
+        kind: &str,
+    ) -> Result<HomeAssistantSink, SinkError> {
+        let token = std::env::var(HA_TOKEN_ENV)
+            .ok()
+            .filter(|t| !t.trim().is_empty())
+            .ok_or_else(|| SinkError(format!("set {HA_TOKEN_ENV} to a Home Assistant long-lived access token")))?;
+        Self::with_token(base_url, service, targets, kind, token)
+    }
+
+    /// [`HomeAssistantSink::new`] with the token given.
+    pub fn with_token(
+        base_url: &str,
+        service: &str,
+        targets: Vec<String>,
+        kind: &str,
+        token: String,
+    ) -> Result<HomeAssistantSink, SinkError> {
+        let rest = base_url.strip_prefix("http://").ok_or_else(|| {
+            SinkError(format!(
+                "Home Assistant URL {base_url:?}: only http://host:port is supported (use a local address)"
+            ))
+        })?;
+        let host = rest.trim_end_matches('/').to_owned();
+        if host.contains('/') || host.is_empty() {
+            return Err(SinkError(format!("Home Assistant URL {base_url:?}: give only http://host:port")));
+        }
+        let with_port = if host.contains(':') { host.clone() } else { format!("{host}:8123") };
+        let addr = std::net::ToSocketAddrs::to_socket_addrs(&with_port)
+            .map_err(|e| SinkError(format!("Home Assistant at {with_port}: {e}")))?
+            .next()
+            .ok_or_else(|| SinkError(format!("Home Assistant at {with_port}: no address")))?;
+        if service.is_empty() || !service.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
+            return Err(SinkError(format!("notify service {service:?} is not a Home Assistant service name")));
+        }
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(|e| SinkError(format!("runtime: {e}")))?;
+        Ok(HomeAssistantSink {
+            addr,
+            host: with_port,
+            service: service.to_owned(),
+            targets,
+            kind: kind.to_owned(),
+            token,
+            rt,
+        })
+    }
+}
+
+impl SpeechSink for HomeAssistantSink {
+    fn speak(&mut self, u: &hrc::RobotUtterance) -> Result<(), SinkError> {
+        let mut body = serde_json::json!({ "message": u.text, "data": { "type": self.kind } });
+        if !self.targets.is_empty() {
+            body["target"] = serde_json::json!(self.targets);
+        }
+        let path = format!("/api/services/notify/{}", self.service);
+        let headers = [("Authorization", format!("Bearer {}", self.token)), ("Host", self.host.clone())];
+        // Home Assistant answers once the service ran, or after 10 s.
+        let (status, reply) = self
+            .rt
+            .block_on(crate::client::post(
+                self.addr,
+                &path,
+                &headers,
+                body.to_string().into_bytes(),
+                std::time::Duration::from_secs(12),
+            ))
+            .map_err(SinkError)?;
+        if status != 200 {
+            return Err(SinkError(format!(
+                "Home Assistant answered {status} to {path}: {}",
+                String::from_utf8_lossy(&reply).chars().take(200).collect::<String>()
+            )));
+        }
+        Ok(())
+    }
+    fn name(&self) -> &str {
+        "home-assistant"
+    }
+}

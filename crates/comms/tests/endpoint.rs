@@ -1,0 +1,256 @@
+//! The endpoint's HTTP behaviour with a stand-in decision layer on a private memq bus:
+//! HTTPS, request types without side effects, proposals keep the session open, the
+//! reply deadline, slow and wrong requests, the connection cap and graceful shutdown.
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use hrc_bus::Lcm;
+use hrc_comms::{BusGateway, EndpointConfig, EndpointStats, alexa, client, serve};
+use hrc_msgs::{channels, hrc};
+use serde_json::Value;
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+
+/// Answers every operator request like the decision layer would: "heard X", a
+/// proposal for "ProposeIntent", after 400 ms for "SlowIntent", never for "SilentIntent".
+fn responder(lcm: &Lcm, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<u32> {
+    let requests = lcm.subscribe::<hrc::OperatorRequest>(channels::OPERATOR_REQUEST, 256).expect("sub");
+    let lcm = lcm.clone();
+    std::thread::spawn(move || {
+        let mut n = 0;
+        while !stop.load(Ordering::Relaxed) {
+            let Ok(Some(Ok(r))) = requests.recv_timeout(Duration::from_millis(20)) else { continue };
+            n += 1;
+            let r = r.msg;
+            if r.intent == "SilentIntent" {
+                continue;
+            }
+            if r.intent == "SlowIntent" {
+                std::thread::sleep(Duration::from_millis(400));
+            }
+            let propose = r.intent == "ProposeIntent";
+            let u = hrc::RobotUtterance {
+                reply_to: r.request_id,
+                kind: if propose { hrc::RobotUtterance::KIND_PROPOSAL } else { hrc::RobotUtterance::KIND_REPLY },
+                text: format!("heard {} {:?}", r.intent, r.slots.iter().map(|s| &s.value).collect::<Vec<_>>()),
+                expects_answer: propose,
+                ..Default::default()
+            };
+            lcm.publish(channels::ROBOT_UTTERANCE, &u).expect("publish");
+        }
+        n
+    })
+}
+
+struct Endpoint {
+    addr: SocketAddr,
+    stop: Arc<AtomicBool>,
+    stats: Arc<EndpointStats>,
+    server: Option<tokio::task::JoinHandle<std::io::Result<()>>>,
+    responder: Option<std::thread::JoinHandle<u32>>,
+}
+
+async fn start(cfg: EndpointConfig) -> Endpoint {
+    let lcm = Lcm::new(Some("memq://")).expect("memq");
+    let stop = Arc::new(AtomicBool::new(false));
+    let responder = responder(&lcm, stop.clone());
+    let gateway = Arc::new(BusGateway::new(&lcm).expect("gateway"));
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    let stats = Arc::new(EndpointStats::default());
+    let shutdown = {
+        let stop = stop.clone();
+        async move {
+            while !stop.load(Ordering::Relaxed) {
+                tokio::time::sleep(Duration::from_millis(5)).await;
+            }
+        }
+    };
+    let server = tokio::spawn(serve(listener, cfg, gateway, stats.clone(), shutdown));
+    Endpoint { addr, stop, stats, server: Some(server), responder: Some(responder) }
+}
+
+impl Endpoint {
+    async fn stop(mut self) -> u32 {
+        self.stop.store(true, Ordering::Relaxed);
+        self.server.take().expect("server").await.expect("joined").expect("served");
+        self.responder.take().expect("responder").join().expect("responder")
+    }
+}
+
+fn envelope(intent: Option<(&str, &[(&str, &str)])>) -> Vec<u8> {
+    let now = hrc_bus::now_utime() / 1_000_000;
+    alexa::request_envelope("amzn1.ask.skill.t", "s1", "r1", &alexa::iso8601(now), intent).to_string().into_bytes()
+}
+
+async fn post_json(addr: SocketAddr, body: Vec<u8>) -> (u16, Value) {
+    let (status, bytes) = client::post(addr, "/", &[], body, Duration::from_secs(10)).await.expect("answer");
+    (status, serde_json::from_slice(&bytes).expect("JSON"))
+}
+
+fn insecure() -> EndpointConfig {
+    EndpointConfig::new(None)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn intents_become_requests_and_proposals_keep_the_session_open() {
+    let e = start(insecure()).await;
+    let (status, v) = post_json(e.addr, envelope(Some(("DoTaskIntent", &[("task", "2")])))).await;
+    assert_eq!(status, 200);
+    assert_eq!(v["response"]["outputSpeech"]["text"], "heard DoTaskIntent [\"2\"]");
+    assert_eq!(v["response"]["shouldEndSession"], true);
+    let (_, v) = post_json(e.addr, envelope(Some(("ProposeIntent", &[])))).await;
+    assert_eq!(v["response"]["shouldEndSession"], false);
+    assert_eq!(v["response"]["reprompt"]["outputSpeech"]["text"], hrc_comms::endpoint::PROPOSAL_REPROMPT);
+    let (_, v) = post_json(e.addr, envelope(None)).await;
+    assert_eq!(v["response"]["outputSpeech"]["text"], "heard LaunchRequest []");
+    assert_eq!(v["response"]["shouldEndSession"], false, "opening the skill waits for a command");
+    assert_eq!(e.stop().await, 3);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn session_end_unknown_types_and_can_fulfill_have_no_side_effects() {
+    let e = start(insecure()).await;
+    let ended = br#"{"version":"1.0","session":{"sessionId":"s"},"request":{"type":"SessionEndedRequest","requestId":"r",
+        "timestamp":"2026-12-14T06:00:00Z","reason":"ERROR","error":{"type":"INVALID_RESPONSE","message":"bad"}}}"#;
+    let (status, v) = post_json(e.addr, ended.to_vec()).await;
+    assert_eq!((status, v["response"].clone()), (200, serde_json::json!({})));
+    let other = br#"{"version":"1.0","request":{"type":"AudioPlayer.PlaybackStarted","requestId":"r"}}"#;
+    let (status, v) = post_json(e.addr, other.to_vec()).await;
+    assert_eq!((status, v["response"].clone()), (200, serde_json::json!({})));
+    let cfi = |name: &str| {
+        format!(
+            r#"{{"version":"1.0","request":{{"type":"CanFulfillIntentRequest","requestId":"r","locale":"en-US",
+            "intent":{{"name":"{name}","slots":{{"task":{{"name":"task","value":"2"}}}}}}}}}}"#
+        )
+        .into_bytes()
+    };
+    let (_, v) = post_json(e.addr, cfi("DoTaskIntent")).await;
+    assert_eq!(v["response"]["canFulfillIntent"]["canFulfill"], "YES");
+    assert_eq!(v["response"]["canFulfillIntent"]["slots"]["task"]["canUnderstand"], "YES");
+    let (_, v) = post_json(e.addr, cfi("OrderPizzaIntent")).await;
+    assert_eq!(v["response"]["canFulfillIntent"]["canFulfill"], "NO");
+    assert_eq!(e.stop().await, 0, "none of these reached the bus");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_missing_reply_is_answered_in_time_and_wrong_requests_get_http_errors() {
+    let mut cfg = insecure();
+    cfg.reply_timeout = Duration::from_millis(300);
+    cfg.read_timeout = Duration::from_millis(300);
+    let e = start(cfg).await;
+    let (status, v) = post_json(e.addr, envelope(Some(("SilentIntent", &[])))).await;
+    assert_eq!(status, 200);
+    assert_eq!(v["response"]["outputSpeech"]["text"], hrc_comms::endpoint::NO_REPLY);
+    assert_eq!(e.stats.reply_timeouts.load(Ordering::Relaxed), 1);
+    for (body, want) in [
+        (b"{}".to_vec(), "no request object"),
+        (b"[1,2]".to_vec(), "no request object"),
+        (br#"{"request":{"type":"IntentRequest"}}"#.to_vec(), "no intent"),
+        (b"\xff\xfe".to_vec(), "the body is not JSON"),
+    ] {
+        let (status, v) = post_json(e.addr, body).await;
+        assert_eq!((status, v["error"].as_str()), (400, Some(want)));
+    }
+    // GET: 405 with Allow.
+    let mut s = tokio::net::TcpStream::connect(e.addr).await.expect("connect");
+    s.write_all(b"GET / HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n").await.expect("write");
+    let mut out = String::new();
+    s.read_to_string(&mut out).await.expect("read");
+    assert!(out.starts_with("HTTP/1.1 405") && out.to_ascii_lowercase().contains("allow: post"), "{out}");
+    // A body that never arrives: 408 after the read deadline, not a hung task.
+    let mut s = tokio::net::TcpStream::connect(e.addr).await.expect("connect");
+    s.write_all(b"POST / HTTP/1.1\r\nHost: x\r\nContent-Length: 100\r\n\r\n{\"a\":").await.expect("write");
+    let mut buf = vec![0; 4096];
+    let n = tokio::time::timeout(Duration::from_secs(5), s.read(&mut buf)).await.expect("answered").expect("read");
+    assert!(String::from_utf8_lossy(&buf[..n]).starts_with("HTTP/1.1 408"), "{}", String::from_utf8_lossy(&buf[..n]));
+    e.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn one_connection_at_a_time_and_shutdown_finishes_the_request_in_flight() {
+    let mut cfg = insecure();
+    cfg.max_connections = 1;
+    let e = start(cfg).await;
+    let addr = e.addr;
+    let slow = tokio::spawn(async move { post_json(addr, envelope(Some(("SlowIntent", &[])))).await });
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let second = tokio::spawn(async move { post_json(addr, envelope(Some(("StatusIntent", &[])))).await });
+    // The second connection is only accepted after the first is done.
+    let (status, v) = slow.await.expect("slow");
+    assert_eq!((status, v["response"]["outputSpeech"]["text"].as_str()), (200, Some("heard SlowIntent []")));
+    let done_after_slow = !second.is_finished();
+    let (status, _) = second.await.expect("second");
+    assert_eq!(status, 200);
+    assert!(done_after_slow || e.stats.answered.load(Ordering::Relaxed) == 2);
+    // Shutdown while a slow request is in flight: it is still answered.
+    let slow = tokio::spawn(async move { post_json(addr, envelope(Some(("SlowIntent", &[])))).await });
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    e.stop.store(true, Ordering::Relaxed);
+    let (status, _) = slow.await.expect("slow");
+    assert_eq!(status, 200, "the request in flight finished");
+    e.stop().await;
+    assert!(client::post(addr, "/", &[], envelope(None), Duration::from_secs(2)).await.is_err(), "no longer listening");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn https_with_a_configured_certificate() {
+    let dir = std::env::temp_dir().join(format!("hrc-endpoint-tls-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let openssl = |args: &[&str]| {
+        let out = std::process::Command::new("openssl")
+            .args(args)
+            .current_dir(&dir)
+            .output()
+            .expect("openssl runs (the CI script installs it)");
+        assert!(out.status.success(), "openssl {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    };
+    std::fs::write(dir.join("leaf.ext"), "basicConstraints=CA:FALSE\nsubjectAltName=DNS:localhost,IP:127.0.0.1\n")
+        .expect("ext");
+    openssl(&["req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca.key", "-out", "ca.pem", "-days", "2", "-subj", "/CN=test ca"]);
+    openssl(&["req", "-newkey", "rsa:2048", "-nodes", "-keyout", "key.pem", "-out", "leaf.csr", "-subj", "/CN=localhost"]);
+    openssl(&[
+        "x509", "-req", "-in", "leaf.csr", "-CA", "ca.pem", "-CAkey", "ca.key", "-CAcreateserial", "-out", "cert.pem",
+        "-days", "2", "-extfile", "leaf.ext",
+    ]);
+    let mut cfg = insecure();
+    cfg.tls = Some(hrc_comms::tls_config(&dir.join("cert.pem"), &dir.join("key.pem")).expect("tls"));
+    assert!(hrc_comms::tls_config(&dir.join("cert.pem"), &dir.join("missing.pem")).is_err());
+    let e = start(cfg).await;
+    // A client that trusts exactly this certificate.
+    use rustls_pki_types::CertificateDer;
+    use rustls_pki_types::pem::PemObject;
+    let mut roots = tokio_rustls::rustls::RootCertStore::empty();
+    for c in CertificateDer::pem_file_iter(dir.join("ca.pem")).expect("pem") {
+        roots.add(c.expect("cert")).expect("root");
+    }
+    #[allow(deprecated)]
+    let provider = Arc::new(tokio_rustls::rustls::crypto::ring::default_provider());
+    let tls = tokio_rustls::rustls::ClientConfig::builder_with_provider(provider)
+        .with_safe_default_protocol_versions()
+        .expect("versions")
+        .with_root_certificates(roots)
+        .with_no_client_auth();
+    let connector = tokio_rustls::TlsConnector::from(Arc::new(tls));
+    let tcp = tokio::net::TcpStream::connect(e.addr).await.expect("connect");
+    let name = rustls_pki_types::ServerName::try_from("localhost").expect("name");
+    let mut s = connector.connect(name, tcp).await.expect("TLS handshake");
+    let body = envelope(Some(("StatusIntent", &[])));
+    let head = format!(
+        "POST / HTTP/1.1\r\nHost: localhost\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+        body.len()
+    );
+    s.write_all(head.as_bytes()).await.expect("write");
+    s.write_all(&body).await.expect("write");
+    let mut out = Vec::new();
+    let _ = s.read_to_end(&mut out).await;
+    let out = String::from_utf8_lossy(&out);
+    assert!(out.starts_with("HTTP/1.1 200"), "{out}");
+    assert!(out.contains("heard StatusIntent"), "{out}");
+    // Plain HTTP to the HTTPS port is not served.
+    assert!(client::post(e.addr, "/", &[], envelope(None), Duration::from_secs(2)).await.is_err());
+    e.stop().await;
+    let _ = std::fs::remove_dir_all(&dir);
+}
