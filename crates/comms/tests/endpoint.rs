@@ -113,7 +113,8 @@ async fn intents_become_requests_and_proposals_keep_the_session_open() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn session_end_unknown_types_and_can_fulfill_have_no_side_effects() {
     let e = start(insecure()).await;
-    let ended = br#"{"version":"1.0","session":{"sessionId":"s"},"request":{"type":"SessionEndedRequest","requestId":"r",
+    let ended =
+        br#"{"version":"1.0","session":{"sessionId":"s"},"request":{"type":"SessionEndedRequest","requestId":"r",
         "timestamp":"2026-12-14T06:00:00Z","reason":"ERROR","error":{"type":"INVALID_RESPONSE","message":"bad"}}}"#;
     let (status, v) = post_json(e.addr, ended.to_vec()).await;
     assert_eq!((status, v["response"].clone()), (200, serde_json::json!({})));
@@ -209,11 +210,49 @@ async fn https_with_a_configured_certificate() {
     };
     std::fs::write(dir.join("leaf.ext"), "basicConstraints=CA:FALSE\nsubjectAltName=DNS:localhost,IP:127.0.0.1\n")
         .expect("ext");
-    openssl(&["req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca.key", "-out", "ca.pem", "-days", "2", "-subj", "/CN=test ca"]);
-    openssl(&["req", "-newkey", "rsa:2048", "-nodes", "-keyout", "key.pem", "-out", "leaf.csr", "-subj", "/CN=localhost"]);
     openssl(&[
-        "x509", "-req", "-in", "leaf.csr", "-CA", "ca.pem", "-CAkey", "ca.key", "-CAcreateserial", "-out", "cert.pem",
-        "-days", "2", "-extfile", "leaf.ext",
+        "req",
+        "-x509",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-keyout",
+        "ca.key",
+        "-out",
+        "ca.pem",
+        "-days",
+        "2",
+        "-subj",
+        "/CN=test ca",
+    ]);
+    openssl(&[
+        "req",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-keyout",
+        "key.pem",
+        "-out",
+        "leaf.csr",
+        "-subj",
+        "/CN=localhost",
+    ]);
+    openssl(&[
+        "x509",
+        "-req",
+        "-in",
+        "leaf.csr",
+        "-CA",
+        "ca.pem",
+        "-CAkey",
+        "ca.key",
+        "-CAcreateserial",
+        "-out",
+        "cert.pem",
+        "-days",
+        "2",
+        "-extfile",
+        "leaf.ext",
     ]);
     let mut cfg = insecure();
     cfg.tls = Some(hrc_comms::tls_config(&dir.join("cert.pem"), &dir.join("key.pem")).expect("tls"));
