@@ -31,7 +31,7 @@ const BLOCKED_PLACE: &str = r#"
 name = "blocked place"
 mode = "bidirectional"
 [prediction]
-horizon_s = 5.0
+horizon_s = 8.0
 max_alternatives = 4
 [[tasks]]
 name = "part 1"
@@ -167,7 +167,14 @@ fn a_blocked_place_is_explained_proposed_accepted_and_done_within_the_relaxed_li
     let relaxed = relaxed.expect("the accepted alternative is commanded");
     let limit = relaxed.limits.iter().find(|l| l.name == "clearance:turtlebot").expect("limit");
     assert!(limit.value < limit.nominal && limit.value >= 0.05, "{limit:?}");
-    wait_phase(&states, hrc::DecisionState::STATE_JOB_END, 90.0);
+    let ended = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        wait_phase(&states, hrc::DecisionState::STATE_JOB_END, 90.0);
+    }));
+    if ended.is_err() {
+        let said: Vec<String> =
+            std::iter::from_fn(|| speech.try_recv()).filter_map(|u| u.ok()).map(|u| u.msg.text).collect();
+        panic!("the job did not end; the robot said {said:#?}");
+    }
     let report = c.finish();
     assert_eq!(report.done, vec![true, true]);
     assert_eq!(report.stats.relaxations_accepted, 1);
