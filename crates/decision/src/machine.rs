@@ -558,8 +558,9 @@ impl Machine {
             Some(Resume::Motion(a)) => {
                 self.say(out, Some(id), words::resuming(&a.motion.label));
                 match (self.settings.mode, &a.goal) {
-                    // A motion that was checked before may meet a changed scene: check again.
-                    (Mode::Bidirectional, Goal::Step(c)) if !a.agreed && self.phase != Phase::Paused => {
+                    // After a stop or a failure the scene may have changed: check again,
+                    // and a relaxation needs a new yes. A pause keeps the motion as agreed.
+                    (Mode::Bidirectional, Goal::Step(c)) if self.phase != Phase::Paused => {
                         let (c, m) = (*c, self.motion_for(*c));
                         self.start_check(c, m, None, false, out)
                     }

@@ -518,6 +518,26 @@ fn requests_while_executing_are_queued_and_run_before_the_next_job_task() {
 }
 
 #[test]
+fn a_stop_cancels_an_agreed_relaxation_and_resume_checks_again() {
+    // Found by the random sequences: stop during an agreed relaxed motion, then continue,
+    // re-issued the relaxed motion without a new yes.
+    let mut h = Harness::into_phase(Mode::Bidirectional, Phase::Propose);
+    let (_, out) = h.ask(Command::Yes);
+    assert!(out.iter().any(|a| matches!(a, Action::Move { motion, .. } if !motion.relaxed.is_empty())));
+    h.ask(Command::Stop);
+    let (_, out) = h.ask(Command::Continue);
+    assert!(!out.iter().any(|a| matches!(a, Action::Move { .. })), "{out:?}");
+    assert!(out.iter().any(|a| matches!(a, Action::Check { .. })), "{out:?}");
+    assert_eq!(h.m.phase(), Phase::Check);
+    // A pause keeps the agreement: resume goes on with the same relaxed motion.
+    let mut h = Harness::into_phase(Mode::Bidirectional, Phase::Propose);
+    h.ask(Command::Yes);
+    h.ask(Command::Pause);
+    let (_, out) = h.ask(Command::Resume);
+    assert!(out.iter().any(|a| matches!(a, Action::Move { motion, .. } if !motion.relaxed.is_empty())), "{out:?}");
+}
+
+#[test]
 fn yes_with_nothing_pending_is_explained() {
     let mut h = Harness::into_phase(Mode::Bidirectional, Phase::Idle);
     let (id, out) = h.ask(Command::Yes);
@@ -565,7 +585,7 @@ fn invalid_setup_is_refused() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 400, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 3000, ..ProptestConfig::default() })]
 
     /// Random event sequences: every request is answered exactly once (checks resolved by
     /// the end), relaxations are only commanded after a yes, and the machine never panics.
@@ -579,6 +599,8 @@ proptest! {
         let mut replies: std::collections::HashMap<i64, usize> = Default::default();
         let mut requests = Vec::new();
         let mut prev_phase = h.m.phase();
+        // The motion the operator last agreed to (label, relaxed limits, speed).
+        let mut agreed: Option<(String, Vec<Limit>, f64)> = None;
         for i in seq {
             let k = EVENTS[i];
             let e = h.event(k);
@@ -594,9 +616,22 @@ proptest! {
                         }
                     }
                     Action::Move { motion, .. } if !motion.relaxed.is_empty() => {
-                        prop_assert!(prev_phase == Phase::Propose && k == K::Yes);
+                        if prev_phase == Phase::Propose && k == K::Yes {
+                            agreed = Some((motion.label.clone(), motion.relaxed.clone(), motion.speed_scale));
+                        } else {
+                            // Only the agreed motion itself, re-issued slower or after a pause.
+                            let a = agreed.as_ref();
+                            prop_assert!(
+                                a.is_some_and(|(l, r, v)| *l == motion.label && *r == motion.relaxed && motion.speed_scale <= *v + 1e-12),
+                                "relaxed motion {:?} after {:?} without a yes (agreed {:?})", motion, k, agreed
+                            );
+                        }
                     }
-                    Action::Check { .. } => prop_assert!(bidi),
+                    Action::Move { .. } | Action::Stop { .. } => agreed = None,
+                    Action::Check { .. } => {
+                        prop_assert!(bidi);
+                        agreed = None;
+                    }
                     _ => {}
                 }
             }
