@@ -269,7 +269,12 @@ pub fn run(lcm_url: Option<&str>, args: &UpArgs) -> anyhow::Result<()> {
     let (st, done) = (&report.stats, &report.done);
     println!("job summary");
     println!("  job               {name} ({})", if mode == Mode::OneWay { "one-way" } else { "bidirectional" });
-    println!("  tasks done        {} of {}", done.iter().filter(|d| **d).count(), done.len());
+    println!(
+        "  tasks done        {} of {} ({} skipped)",
+        done.iter().filter(|d| **d).count(),
+        done.len(),
+        st.tasks_skipped
+    );
     println!("  twin checks       {}, proposals {}", st.checks, st.proposals);
     println!("  relaxations       {} accepted, {} rejected", st.relaxations_accepted, st.proposals_rejected);
     println!("  failed motions    {}", st.failures);

@@ -83,5 +83,5 @@ fn say_and_shell_talk_to_a_running_cell() {
     }
     let mut summary = String::new();
     std::io::Read::read_to_string(up.0.stdout.as_mut().expect("stdout"), &mut summary).expect("read");
-    assert!(summary.contains("job summary") && summary.contains("tasks done        0 of 3"), "{summary}");
+    assert!(summary.contains("job summary") && summary.contains("tasks done        0 of 3 (0 skipped)"), "{summary}");
 }

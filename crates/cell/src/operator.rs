@@ -154,13 +154,14 @@ fn spoken(intent: &str, slots: &[(&str, &str)]) -> String {
         names::YES => "yes".into(),
         names::NO => "no".into(),
         names::DO_TASK => format!("do task {}", slots.first().map_or("?", |s| s.1)),
+        names::SKIP => "skip this task".into(),
         other => other.to_owned(),
     }
 }
 
 /// Runs the job: opens the skill, starts the job, says continue whenever the robot waits
-/// in Idle, answers proposals, and in one-way mode asks for the next task when the robot
-/// stopped for longer than its patience. Returns at the job end, at `stop`, or at the
+/// in Idle, answers proposals, and in one-way mode gives up the task ("skip this task")
+/// when the robot stopped without a word for longer than its patience. Returns at the job end, at `stop`, or at the
 /// timeout.
 pub async fn run_operator(
     voice: &mut Voice,
@@ -199,8 +200,7 @@ pub async fn run_operator(
     let mut since = Instant::now();
     let mut acted_in_phase = false;
     let mut proposal = 0i64;
-    let mut task_index = -1i16;
-    let mut num_tasks = 0i16;
+
     let deadline = started + Duration::from_secs_f64(script.timeout_s);
     while !stop.load(Ordering::Relaxed) && Instant::now() < deadline {
         while let Some(Ok(u)) = utterances.try_recv() {
@@ -216,8 +216,6 @@ pub async fn run_operator(
                 since = Instant::now();
                 acted_in_phase = false;
             }
-            task_index = s.task_index;
-            num_tasks = s.num_tasks;
         }
         let waited = since.elapsed();
         match phase {
@@ -244,13 +242,7 @@ pub async fn run_operator(
             {
                 acted_in_phase = true;
                 result.given_up += 1;
-                if task_index + 2 > num_tasks {
-                    // The last task failed: nothing left to ask for.
-                    transcript.push(Who::Operator, "(gives up: the robot stopped and said nothing)");
-                    break;
-                }
-                let next = (task_index + 2).to_string();
-                talk(voice, &mut result, names::DO_TASK, &[(names::SLOT_TASK, next.as_str())]).await?;
+                talk(voice, &mut result, names::SKIP, &[]).await?;
             }
             _ => {}
         }

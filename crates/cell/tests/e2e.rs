@@ -253,6 +253,7 @@ fn stop_commands_zero_within_two_control_periods() {
             _ => {}
         }
     }
+    eprintln!("stop: {nonzero_after} moving command(s) after the stop task, then {zero_after} zero ({seen} messages)");
     assert!(moving_before, "the arm was moving when stopped ({seen} messages)");
     assert!(stop_id.is_some(), "the stop task was published");
     assert!(nonzero_after <= 2, "{nonzero_after} moving commands after the stop");

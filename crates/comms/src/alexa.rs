@@ -92,7 +92,13 @@ fn slots(intent: &Value) -> Vec<Slot> {
                 })
                 .unwrap_or_default();
             let name = s.get("name").and_then(Value::as_str).unwrap_or(key).to_owned();
-            Slot { name, value: text(s.get("value")), resolved_id }
+            // Newer envelopes also carry `slotValue` (Simple, or List for multi-value
+            // slots); `value` may then be absent.
+            let mut value = text(s.get("value"));
+            if value.is_empty() {
+                value = text(s.pointer("/slotValue/value").or_else(|| s.pointer("/slotValue/values/0/value")));
+            }
+            Slot { name, value, resolved_id }
         })
         .collect();
     out.sort_by(|a, b| a.name.cmp(&b.name));
@@ -198,6 +204,19 @@ mod tests {
                 slots: vec![Slot { name: "task".into(), value: "the second".into(), resolved_id: "2".into() }]
             }
         );
+    }
+
+    #[test]
+    fn reads_slot_values_of_simple_and_list_slot_value_forms() {
+        let v: Value = serde_json::from_str(
+            r#"{"request":{"type":"IntentRequest","intent":{"name":"DoTaskIntent","slots":{
+            "task":{"name":"task","slotValue":{"type":"List","values":[{"type":"Simple","value":"3"},{"type":"Simple","value":"1"}]}},
+            "percent":{"name":"percent","slotValue":{"type":"Simple","value":"40"}}}}}}"#,
+        )
+        .unwrap();
+        let RequestKind::Intent { slots, .. } = AlexaRequest::from_envelope(&v).unwrap().kind else { panic!() };
+        assert_eq!(slots[0], Slot { name: "percent".into(), value: "40".into(), resolved_id: String::new() });
+        assert_eq!(slots[1].value, "3", "the first value of a list");
     }
 
     #[test]

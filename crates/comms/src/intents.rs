@@ -25,6 +25,8 @@ pub mod names {
     pub const STATUS: &str = "StatusIntent";
     /// "why".
     pub const WHY: &str = "WhyIntent";
+    /// "skip this task".
+    pub const SKIP: &str = "SkipIntent";
     /// Built-in: yes.
     pub const YES: &str = "AMAZON.YesIntent";
     /// Built-in: no.
@@ -64,6 +66,7 @@ pub const SKILL_INTENTS: &[&str] = &[
     names::SET_SPEED,
     names::STATUS,
     names::WHY,
+    names::SKIP,
     names::YES,
     names::NO,
     names::STOP,
@@ -137,6 +140,7 @@ pub fn command(req: &hrc::OperatorRequest) -> Command {
         names::FASTER => Command::Faster,
         names::STATUS | names::LAUNCH | names::NAVIGATE_HOME => Command::Status,
         names::WHY => Command::Why,
+        names::SKIP => Command::Skip,
         names::YES => Command::Yes,
         names::NO => Command::No,
         names::STOP => Command::Stop,
@@ -200,6 +204,9 @@ pub fn parse_text(text: &str) -> (String, Vec<hrc::Slot>) {
     }
     if has("resume") {
         return intent(names::RESUME);
+    }
+    if has("skip") || phrase("leave it") {
+        return intent(names::SKIP);
     }
     if (has("start") || has("begin") || has("run")) && (has("job") || words.len() == 1) {
         return intent(names::START_JOB);
@@ -273,6 +280,7 @@ mod tests {
             ("why?", Command::Why),
             ("what are you doing", Command::Status),
             ("help", Command::Help),
+            ("skip this task", Command::Skip),
         ];
         for (text, want) in cases {
             assert_eq!(&command(&req(text)), want, "{text:?} → {:?}", parse_text(text));

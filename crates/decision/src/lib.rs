@@ -99,6 +99,8 @@ pub enum Command {
     Pause,
     /// Go on after pause, stop or a blocked motion.
     Resume,
+    /// Give up the task that could not be done and go on with the next one.
+    Skip,
     /// Say the last sentence again.
     Repeat,
     /// What are you doing?
@@ -394,6 +396,8 @@ pub struct Stats {
     pub proposals_rejected: u32,
     /// Motions that failed (stalled, timed out or refused).
     pub failures: u32,
+    /// Tasks the operator gave up.
+    pub tasks_skipped: u32,
 }
 
 /// What the machine shows of itself (the decision state message).

@@ -65,6 +65,7 @@ pub struct Machine {
     phase: Phase,
     next_id: i64,
     done: Vec<bool>,
+    skipped: Vec<bool>,
     /// The step to retry on "continue" after a failure or a rejected proposal.
     retry: Option<Cursor>,
     active: Option<Active>,
@@ -87,6 +88,7 @@ impl Machine {
         job.validate()?;
         Ok(Machine {
             done: vec![false; job.tasks.len()],
+            skipped: vec![false; job.tasks.len()],
             settings,
             job,
             phase: Phase::Start,
@@ -312,9 +314,31 @@ impl Machine {
         self.phase = Phase::Check;
     }
 
-    /// The next task not done yet, from the start of the job.
+    /// The next task neither done nor given up, from the start of the job.
     fn next_task(&self) -> Option<usize> {
-        self.done.iter().position(|d| !d)
+        self.done.iter().zip(&self.skipped).position(|(d, s)| !d && !s)
+    }
+
+    /// Which tasks the operator gave up.
+    pub fn skipped(&self) -> &[bool] {
+        &self.skipped
+    }
+
+    /// The job step that could not be done and waits (what "skip" gives up).
+    fn waiting_step(&self) -> Option<Cursor> {
+        match self.phase {
+            Phase::Idle => self.retry,
+            Phase::Propose => self.proposal.as_ref().map(|p| p.cursor),
+            Phase::Paused | Phase::Stopped => match &self.resume {
+                Some(Resume::Step(c)) | Some(Resume::Motion(Active { goal: Goal::Step(c), .. })) => Some(*c),
+                _ => None,
+            },
+            Phase::Blocked => match &self.active {
+                Some(Active { goal: Goal::Step(c), .. }) => Some(*c),
+                _ => None,
+            },
+            _ => None,
+        }
     }
 
     /// Drops a check in flight, answering its request if it had one.
@@ -355,7 +379,8 @@ impl Machine {
         self.phase = Phase::JobEnd;
         self.active = None;
         self.hold(out);
-        let text = words::job_done(self.tasks_done(), self.job.tasks.len());
+        let skipped = self.skipped.iter().filter(|s| **s).count();
+        let text = words::job_done_skipped(self.tasks_done(), self.job.tasks.len(), skipped);
         self.say(out, None, text);
     }
 
@@ -367,6 +392,7 @@ impl Machine {
             Command::StartJob => match self.phase {
                 Phase::Start | Phase::JobEnd => {
                     self.done.iter_mut().for_each(|d| *d = false);
+                    self.skipped.iter_mut().for_each(|d| *d = false);
                     self.queue.clear();
                     self.say(out, reply, words::starting(&self.job.name, self.job.tasks.len()));
                     self.retry = None;
@@ -477,6 +503,27 @@ impl Machine {
                 Phase::Propose => self.say(out, reply, words::ANSWER_FIRST.into()),
                 Phase::Home | Phase::Check | Phase::Execute => self.say(out, reply, words::ALREADY_WORKING.into()),
                 Phase::JobEnd => self.say(out, reply, words::job_over(&self.job.name)),
+            },
+            Command::Skip => match self.phase {
+                Phase::Start => self.say(out, reply, words::NOT_STARTED.into()),
+                Phase::Home | Phase::Check | Phase::Execute => self.say(out, reply, words::SKIP_WHILE_WORKING.into()),
+                _ => match self.waiting_step() {
+                    None => self.say(out, reply, words::NOTHING_TO_SKIP.into()),
+                    Some(c) => {
+                        self.skipped[c.task] = true;
+                        self.stats.tasks_skipped += 1;
+                        self.proposal = None;
+                        self.resume = None;
+                        self.retry = None;
+                        self.active = None;
+                        let name = self.job.tasks[c.task].name.clone();
+                        self.say(out, reply, words::skipping(&name));
+                        match self.next_task() {
+                            Some(t) => self.start_step(Cursor { task: t, step: 0 }, None, out),
+                            None => self.finish_job(out),
+                        }
+                    }
+                },
             },
             Command::Repeat => {
                 let text =
@@ -668,6 +715,7 @@ impl Machine {
                     } else {
                         if !self.done[cur.task] {
                             self.done[cur.task] = true;
+                            self.skipped[cur.task] = false;
                             self.stats.tasks_done += 1;
                         }
                         self.after_motion(out);

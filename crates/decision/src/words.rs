@@ -23,6 +23,8 @@ pub const RESUMED_IDLE: &str = "There was nothing to resume. I am waiting for yo
 pub const STALLED: &str = "I am stuck: I make no progress towards the goal.";
 pub const TOO_LONG: &str = "This move takes far longer than it should.";
 pub const CHECK_TIMEOUT: &str = "I could not check that in time, so I will not do it. Say continue to try again.";
+pub const SKIP_WHILE_WORKING: &str = "I am working on it; say stop first if you want me to skip it.";
+pub const NOTHING_TO_SKIP: &str = "There is nothing waiting that I could skip.";
 pub const WITHDRAWN: &str = "I had no answer, so I will not do it. Say continue to try again.";
 
 pub fn doing(label: &str) -> String {
@@ -47,6 +49,18 @@ pub fn queued(what: &str, position: usize) -> String {
 
 pub fn job_done(done: usize, tasks: usize) -> String {
     format!("The job is finished: {done} of {tasks} tasks done.")
+}
+
+pub fn job_done_skipped(done: usize, tasks: usize, skipped: usize) -> String {
+    match skipped {
+        0 => job_done(done, tasks),
+        1 => format!("The job is finished: {done} of {tasks} tasks done, 1 skipped."),
+        n => format!("The job is finished: {done} of {tasks} tasks done, {n} skipped."),
+    }
+}
+
+pub fn skipping(name: &str) -> String {
+    format!("Skipping {name}.")
 }
 
 pub fn job_over(job: &str) -> String {
@@ -106,7 +120,7 @@ pub fn blocked(reason: &str) -> String {
 pub fn help(tasks: usize) -> String {
     format!(
         "You can say: start the job, continue, do task one to {tasks}, go home, slower, faster, \
-         stop, pause, resume, repeat, what are you doing, or why. When I propose something, answer yes or no."
+         stop, pause, resume, skip, repeat, what are you doing, or why. When I propose something, answer yes or no."
     )
 }
 

@@ -108,6 +108,7 @@ impl Harness {
             EventKind::Stop => req(Command::Stop),
             EventKind::Pause => req(Command::Pause),
             EventKind::Resume => req(Command::Resume),
+            EventKind::Skip => req(Command::Skip),
             EventKind::Repeat => req(Command::Repeat),
             EventKind::Status => req(Command::Status),
             EventKind::Why => req(Command::Why),
@@ -225,6 +226,7 @@ enum EventKind {
     Stop,
     Pause,
     Resume,
+    Skip,
     Repeat,
     Status,
     Why,
@@ -249,7 +251,7 @@ enum EventKind {
 
 use EventKind as K;
 
-const EVENTS: [EventKind; 32] = [
+const EVENTS: [EventKind; 33] = [
     K::StartJob,
     K::DoTask0,
     K::DoTask99,
@@ -262,6 +264,7 @@ const EVENTS: [EventKind; 32] = [
     K::Stop,
     K::Pause,
     K::Resume,
+    K::Skip,
     K::Repeat,
     K::Status,
     K::Why,
@@ -290,40 +293,40 @@ use Phase::{
 };
 
 /// Expected next phase for each event of `EVENTS`, per phase (bidirectional).
-fn expected_bidirectional(p: Phase) -> [Phase; 32] {
-    //   Start Do0 Do99 Cont Home Slow Fast S50 S700 Stop Paus Resu Rep Stat Why Yes No Canc Help NU
+fn expected_bidirectional(p: Phase) -> [Phase; 33] {
+    //   Start Do0 Do99 Cont Home Slow Fast S50 S700 Stop Paus Resu Skip Rep Stat Why Yes No Canc Help NU
     //   POk PAlt PNone PStale CReach CStall CRej CStale TChk TProp TMot TStale
     match p {
-        S => [H, S, S, S, H, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S],
-        H => [H, H, H, H, H, H, H, H, H, T, P, H, H, H, H, H, H, T, H, H, H, H, H, H, I, B, B, H, H, H, B, H],
-        I => [I, C, I, C, H, I, I, I, I, T, I, C, I, I, I, I, I, T, I, I, I, I, I, I, I, I, I, I, I, I, I, I],
-        C => [C, C, C, C, C, C, C, C, C, T, P, C, C, C, C, C, C, I, C, C, X, R, I, C, C, C, C, C, I, C, C, C],
-        R => [R, R, R, R, R, R, R, R, R, T, P, R, R, R, R, X, I, I, R, R, R, R, R, R, R, R, R, R, R, I, R, R],
-        X => [X, X, X, X, X, X, X, X, X, T, P, X, X, X, X, X, X, T, X, X, X, X, X, X, C, C, C, X, X, X, C, X],
-        P => [P, P, P, X, P, P, P, P, P, T, P, X, P, P, P, P, P, T, P, P, P, P, P, P, P, P, P, P, P, P, P, P],
-        T => [T, C, T, C, H, T, T, T, T, T, T, C, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T],
-        B => [B, C, B, H, H, B, B, B, B, T, B, H, B, B, B, B, B, T, B, B, B, B, B, B, B, B, B, B, B, B, B, B],
-        J => [H, C, J, J, H, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J],
+        S => [H, S, S, S, H, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S],
+        H => [H, H, H, H, H, H, H, H, H, T, P, H, H, H, H, H, H, H, T, H, H, H, H, H, H, I, B, B, H, H, H, B, H],
+        I => [I, C, I, C, H, I, I, I, I, T, I, C, I, I, I, I, I, I, T, I, I, I, I, I, I, I, I, I, I, I, I, I, I],
+        C => [C, C, C, C, C, C, C, C, C, T, P, C, C, C, C, C, C, C, I, C, C, X, R, I, C, C, C, C, C, I, C, C, C],
+        R => [R, R, R, R, R, R, R, R, R, T, P, R, C, R, R, R, X, I, I, R, R, R, R, R, R, R, R, R, R, R, I, R, R],
+        X => [X, X, X, X, X, X, X, X, X, T, P, X, X, X, X, X, X, X, T, X, X, X, X, X, X, C, C, C, X, X, X, C, X],
+        P => [P, P, P, X, P, P, P, P, P, T, P, X, C, P, P, P, P, P, T, P, P, P, P, P, P, P, P, P, P, P, P, P, P],
+        T => [T, C, T, C, H, T, T, T, T, T, T, C, C, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T],
+        B => [B, C, B, H, H, B, B, B, B, T, B, H, B, B, B, B, B, B, T, B, B, B, B, B, B, B, B, B, B, B, B, B, B],
+        J => [H, C, J, J, H, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J],
     }
 }
 
 /// The same for one-way mode (Check and Propose are never entered).
-fn expected_one_way(p: Phase) -> Option<[Phase; 32]> {
+fn expected_one_way(p: Phase) -> Option<[Phase; 33]> {
     Some(match p {
-        S => [H, S, S, S, H, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S],
-        H => [H, H, H, H, H, H, H, H, H, T, P, H, H, H, H, H, H, T, H, H, H, H, H, H, I, B, B, H, H, H, B, H],
-        I => [I, X, I, X, H, I, I, I, I, T, I, X, I, I, I, I, I, T, I, I, I, I, I, I, I, I, I, I, I, I, I, I],
-        X => [X, X, X, X, X, X, X, X, X, T, P, X, X, X, X, X, X, T, X, X, X, X, X, X, X, B, B, X, X, X, B, X],
-        P => [P, P, P, X, P, P, P, P, P, T, P, X, P, P, P, P, P, T, P, P, P, P, P, P, P, P, P, P, P, P, P, P],
-        T => [T, X, T, X, H, T, T, T, T, T, T, X, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T],
-        B => [B, X, B, X, H, B, B, B, B, T, B, X, B, B, B, B, B, T, B, B, B, B, B, B, B, B, B, B, B, B, B, B],
-        J => [H, X, J, J, H, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J],
+        S => [H, S, S, S, H, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S],
+        H => [H, H, H, H, H, H, H, H, H, T, P, H, H, H, H, H, H, H, T, H, H, H, H, H, H, I, B, B, H, H, H, B, H],
+        I => [I, X, I, X, H, I, I, I, I, T, I, X, I, I, I, I, I, I, T, I, I, I, I, I, I, I, I, I, I, I, I, I, I],
+        X => [X, X, X, X, X, X, X, X, X, T, P, X, X, X, X, X, X, X, T, X, X, X, X, X, X, X, B, B, X, X, X, B, X],
+        P => [P, P, P, X, P, P, P, P, P, T, P, X, X, P, P, P, P, P, T, P, P, P, P, P, P, P, P, P, P, P, P, P, P],
+        T => [T, X, T, X, H, T, T, T, T, T, T, X, X, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T],
+        B => [B, X, B, X, H, B, B, B, B, T, B, X, X, B, B, B, B, B, T, B, B, B, B, B, B, B, B, B, B, B, B, B, B],
+        J => [H, X, J, J, H, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J],
         C | R => return None,
     })
 }
 
 fn is_request(k: EventKind) -> bool {
-    EVENTS.iter().position(|e| *e == k).expect("listed") < 20
+    EVENTS.iter().position(|e| *e == k).expect("listed") < 21
 }
 
 /// Checks what must hold after any single event.
@@ -535,6 +538,25 @@ fn a_stop_cancels_an_agreed_relaxation_and_resume_checks_again() {
     h.ask(Command::Pause);
     let (_, out) = h.ask(Command::Resume);
     assert!(out.iter().any(|a| matches!(a, Action::Move { motion, .. } if !motion.relaxed.is_empty())), "{out:?}");
+}
+
+#[test]
+fn skip_gives_up_a_blocked_task_and_the_job_still_ends() {
+    let mut h = Harness::into_phase(Mode::OneWay, Phase::Blocked);
+    let (_, out) = h.ask(Command::Skip);
+    assert!(says(&out)[0].contains("Skipping part 1"), "{out:?}");
+    assert!(out.iter().any(|a| matches!(a, Action::Move { motion, .. } if motion.label == "pick part 2")));
+    h.reached();
+    let out = h.reached();
+    assert_eq!(h.m.phase(), Phase::JobEnd, "the skipped task is not tried again");
+    assert!(says(&out).iter().any(|s| s.contains("1 of 2 tasks done, 1 skipped")), "{out:?}");
+    assert_eq!((h.m.stats().tasks_done, h.m.stats().tasks_skipped), (1, 1));
+    assert_eq!(h.m.skipped(), &[true, false]);
+    // Asked for explicitly, a skipped task runs again.
+    h.ask(Command::DoTask(0));
+    h.reached();
+    h.reached();
+    assert_eq!(h.m.done(), &[true, true]);
 }
 
 #[test]
