@@ -17,7 +17,6 @@ use hrc_cell::operator::{OperatorScript, Transcript};
 use hrc_comms::signer::LocalSigner;
 use hrc_comms::sinks::{ConsoleSink, EspeakSink, HomeAssistantSink, SpeechSink};
 use hrc_decision::Mode;
-use hrc_twin::PlantConfig;
 use hrc_twin::job::{JobScenario, ScenarioMode};
 use hrc_twin::sim_node::Pace;
 
@@ -246,24 +245,18 @@ pub fn run(lcm_url: Option<&str>, args: &UpArgs) -> anyhow::Result<()> {
             stop.store(true, Ordering::Relaxed);
         })?;
     }
-    let opts = CellOptions {
-        scenario,
-        mode,
-        scene: default_scene(),
-        cfg: cfg.clone(),
-        plant: PlantConfig::ideal(),
-        pace: if args.pace == PaceArg::Realtime { Pace::RealTime } else { Pace::Lockstep },
-        twin_threads: args.twin_threads,
-        endpoint: {
-            let mut e = hrc_comms::EndpointConfig::new(verification.verifier.clone());
-            e.tls = tls;
-            e
-        },
-        listener,
-        sink,
-        scripted,
-        ready: None,
+    let endpoint_cfg = {
+        let mut e = hrc_comms::EndpointConfig::new(verification.verifier.clone());
+        e.tls = tls;
+        e
     };
+    let mut opts = CellOptions::new(scenario, mode, endpoint_cfg, listener)?;
+    opts.scene = default_scene();
+    opts.cfg = cfg.clone();
+    opts.pace = if args.pace == PaceArg::Realtime { Pace::RealTime } else { Pace::Lockstep };
+    opts.twin_threads = args.twin_threads;
+    opts.sink = sink;
+    opts.scripted = scripted;
     let name = opts.scenario.name.clone();
     let report = run_cell(opts, &lcm, &stop, &transcript)?;
     let (st, done) = (&report.stats, &report.done);

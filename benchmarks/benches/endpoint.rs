@@ -22,11 +22,8 @@ use hrc_cell::cell::{CellOptions, run_cell};
 use hrc_cell::operator::{Transcript, Voice};
 use hrc_comms::signer::LocalSigner;
 use hrc_comms::{EndpointConfig, alexa};
-use hrc_control::CellConfig;
 use hrc_decision::Mode;
-use hrc_twin::PlantConfig;
 use hrc_twin::job::JobScenario;
-use hrc_twin::sim_node::Pace;
 
 /// The TurtleBot stands on the place location: no clearance the operator may agree to
 /// makes it reachable.
@@ -114,24 +111,14 @@ fn main() {
     let dir = std::env::temp_dir().join(format!("hrc-endpoint-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");
     let signer = Arc::new(LocalSigner::generate(&dir.join("pki"), "amzn1.ask.skill.bench").expect("signer"));
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
     let lcm = Lcm::new(Some("memq://")).expect("memq");
     let stop = Arc::new(AtomicBool::new(false));
     let (tx, rx) = mpsc::channel();
-    let opts = CellOptions {
-        scenario: JobScenario::from_toml(BLOCKED, "bench").expect("scenario"),
-        mode: Mode::Bidirectional,
-        scene: root.join("models/mjcf/scene.xml"),
-        cfg: CellConfig::default_cell().expect("config"),
-        plant: PlantConfig::ideal(),
-        pace: Pace::RealTime,
-        twin_threads: 2,
-        endpoint: EndpointConfig::new(Some(Arc::new(signer.verifier().expect("verifier")))),
-        listener: std::net::TcpListener::bind("127.0.0.1:0").expect("bind"),
-        sink: None,
-        scripted: None,
-        ready: Some(tx),
-    };
+    let endpoint = EndpointConfig::new(Some(Arc::new(signer.verifier().expect("verifier"))));
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let scenario = JobScenario::from_toml(BLOCKED, "bench").expect("scenario");
+    let mut opts = CellOptions::new(scenario, Mode::Bidirectional, endpoint, listener).expect("options");
+    opts.ready = Some(tx);
     let cell = {
         let (lcm, stop) = (lcm.clone(), stop.clone());
         std::thread::spawn(move || run_cell(opts, &lcm, &stop, &Arc::new(Transcript::new(false))))

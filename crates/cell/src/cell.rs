@@ -52,6 +52,38 @@ pub struct CellOptions {
     pub ready: Option<mpsc::Sender<SocketAddr>>,
 }
 
+impl CellOptions {
+    /// The embedded default cell for `scenario` in `mode`: the shipped scene and
+    /// configuration, an ideal plant in real time, two twin threads, no speech sink, no
+    /// scripted operator. Fields can be changed afterwards.
+    pub fn new(
+        scenario: JobScenario,
+        mode: Mode,
+        endpoint: EndpointConfig,
+        listener: std::net::TcpListener,
+    ) -> Result<CellOptions, CellError> {
+        Ok(CellOptions {
+            scenario,
+            mode,
+            scene: default_scene(),
+            cfg: CellConfig::default_cell().map_err(|e| err("configuration")(&e))?,
+            plant: PlantConfig::ideal(),
+            pace: Pace::RealTime,
+            twin_threads: 2,
+            endpoint,
+            listener,
+            sink: None,
+            scripted: None,
+            ready: None,
+        })
+    }
+}
+
+/// The MuJoCo scene shipped in this source tree.
+pub fn default_scene() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/mjcf/scene.xml")
+}
+
 impl std::fmt::Debug for CellOptions {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("CellOptions")

@@ -207,28 +207,10 @@ impl DecisionNode {
                 }
                 Action::Move { task_id, motion } => out.push(self.task(self.active_task(task_id, &motion, now))),
                 Action::Hold { task_id } => {
-                    let t = hrc::ActiveTask {
-                        utime: now,
-                        task_id,
-                        kind: hrc::ActiveTask::KIND_HOLD,
-                        label: "hold".into(),
-                        frame: "world".into(),
-                        speed_scale: 1.0,
-                        ..Default::default()
-                    };
-                    out.push(self.task(t));
+                    out.push(self.task(still(task_id, hrc::ActiveTask::KIND_HOLD, "hold", now)));
                 }
                 Action::Stop { task_id } => {
-                    let t = hrc::ActiveTask {
-                        utime: now,
-                        task_id,
-                        kind: hrc::ActiveTask::KIND_NONE,
-                        label: "stop".into(),
-                        frame: "world".into(),
-                        speed_scale: 1.0,
-                        ..Default::default()
-                    };
-                    out.push(self.task(t));
+                    out.push(self.task(still(task_id, hrc::ActiveTask::KIND_NONE, "stop", now)));
                 }
                 Action::Check { check_id, motion, allow_relaxation } => {
                     out.push(Outgoing::Prediction(hrc::PredictionRequest {
@@ -293,6 +275,19 @@ impl DecisionNode {
             num_limits: limits.len() as i16,
             limits,
         }
+    }
+}
+
+/// A task without a goal: hold (barriers active) or stop (zero at once).
+fn still(task_id: i64, kind: i8, label: &str, now: i64) -> hrc::ActiveTask {
+    hrc::ActiveTask {
+        utime: now,
+        task_id,
+        kind,
+        label: label.into(),
+        frame: "world".into(),
+        speed_scale: 1.0,
+        ..Default::default()
     }
 }
 

@@ -3,7 +3,6 @@
 //! bus, and an operator that sends signed Alexa request envelopes to the endpoint.
 
 use std::net::SocketAddr;
-use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, mpsc};
 use std::thread::JoinHandle;
@@ -14,16 +13,9 @@ use hrc_cell::cell::{CellError, CellOptions, CellReport, run_cell};
 use hrc_cell::operator::{Transcript, Voice};
 use hrc_comms::intents::names;
 use hrc_comms::signer::LocalSigner;
-use hrc_control::CellConfig;
 use hrc_decision::Mode;
 use hrc_msgs::{AnyMessage, channels, hrc};
-use hrc_twin::PlantConfig;
 use hrc_twin::job::JobScenario;
-use hrc_twin::sim_node::Pace;
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
 
 /// One pick and one place; the TurtleBot stands beside the place from the start, so the
 /// place needs a relaxation.
@@ -74,20 +66,11 @@ impl Cell {
         let lcm = Lcm::new(Some("memq://")).expect("memq");
         let stop = Arc::new(AtomicBool::new(false));
         let (tx, rx) = mpsc::channel();
-        let opts = CellOptions {
-            scenario,
-            mode,
-            scene: root().join("models/mjcf/scene.xml"),
-            cfg: CellConfig::default_cell().expect("config"),
-            plant: PlantConfig::ideal(),
-            pace: Pace::RealTime,
-            twin_threads: 1,
-            endpoint: hrc_comms::EndpointConfig::new(Some(Arc::new(signer.verifier().expect("verifier")))),
-            listener: std::net::TcpListener::bind("127.0.0.1:0").expect("bind"),
-            sink: None,
-            scripted: None,
-            ready: Some(tx),
-        };
+        let endpoint = hrc_comms::EndpointConfig::new(Some(Arc::new(signer.verifier().expect("verifier"))));
+        let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+        let mut opts = CellOptions::new(scenario, mode, endpoint, listener).expect("options");
+        opts.twin_threads = 1;
+        opts.ready = Some(tx);
         let handle = {
             let (lcm, stop) = (lcm.clone(), stop.clone());
             std::thread::spawn(move || run_cell(opts, &lcm, &stop, &Arc::new(Transcript::new(false))))

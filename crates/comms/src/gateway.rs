@@ -144,31 +144,34 @@ impl BusGateway {
         }
     }
 
+    /// Registers the waiter under a new request id and publishes the request.
+    fn send(&self, ask: &Ask, waiter: Waiter) -> Result<i64, BusError> {
+        let msg = self.message(ask);
+        self.waiting.lock().unwrap_or_else(PoisonError::into_inner).insert(msg.request_id, waiter);
+        match self.lcm.publish(channels::OPERATOR_REQUEST, &msg) {
+            Ok(()) => Ok(msg.request_id),
+            Err(e) => {
+                self.forget(msg.request_id);
+                Err(e)
+            }
+        }
+    }
+
     /// Publishes the request and waits up to `timeout` for its reply.
     pub async fn ask(&self, ask: &Ask, timeout: Duration) -> Result<Option<hrc::RobotUtterance>, BusError> {
-        let msg = self.message(ask);
         let (tx, rx) = oneshot::channel();
-        self.waiting.lock().unwrap_or_else(PoisonError::into_inner).insert(msg.request_id, Waiter::Async(tx));
-        if let Err(e) = self.lcm.publish(channels::OPERATOR_REQUEST, &msg) {
-            self.forget(msg.request_id);
-            return Err(e);
-        }
+        let id = self.send(ask, Waiter::Async(tx))?;
         let reply = tokio::time::timeout(timeout, rx).await.ok().and_then(Result::ok);
-        self.forget(msg.request_id);
+        self.forget(id);
         Ok(reply)
     }
 
     /// [`BusGateway::ask`] for threads without a runtime (the text channel).
     pub fn ask_blocking(&self, ask: &Ask, timeout: Duration) -> Result<Option<hrc::RobotUtterance>, BusError> {
-        let msg = self.message(ask);
         let (tx, rx) = mpsc::channel();
-        self.waiting.lock().unwrap_or_else(PoisonError::into_inner).insert(msg.request_id, Waiter::Blocking(tx));
-        if let Err(e) = self.lcm.publish(channels::OPERATOR_REQUEST, &msg) {
-            self.forget(msg.request_id);
-            return Err(e);
-        }
+        let id = self.send(ask, Waiter::Blocking(tx))?;
         let reply = rx.recv_timeout(timeout).ok();
-        self.forget(msg.request_id);
+        self.forget(id);
         Ok(reply)
     }
 
