@@ -1,6 +1,7 @@
 //! `hrc`: the command-line entry point. It parses arguments and calls into the crates;
 //! every subcommand lives in its own module.
 
+mod anova;
 mod buscheck;
 mod fidelity;
 mod logs;
@@ -36,6 +37,9 @@ enum Command {
     /// decision layer, Alexa skill endpoint and speech, on the embedded paper job.
     /// `--scripted` adds a simulated operator that talks to the endpoint over HTTP.
     Up(up::UpArgs),
+    /// Single-factor ANOVA (the paper's Table I) from a CSV of samples or from group
+    /// summaries: F, p-value and F critical.
+    Anova(anova::AnovaArgs),
     /// Say one thing to the robot (the text channel) and print its reply.
     Say(talk::SayArgs),
     /// Talk to the robot interactively (the text channel, with history); prints what
@@ -73,6 +77,7 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Up(args) => up::run(cli.lcm_url.as_deref(), &args),
+        Command::Anova(args) => anova::run(&args),
         Command::Say(args) => talk::say(cli.lcm_url.as_deref(), &args),
         Command::Shell(args) => talk::shell(cli.lcm_url.as_deref(), &args),
         Command::Spy(args) => spy::run(cli.lcm_url.as_deref(), &args),
