@@ -181,6 +181,15 @@ pub fn run_cell(
     type Job = Box<dyn FnOnce() -> Result<(), CellError> + Send>;
     let mut threads: Vec<(&str, std::thread::JoinHandle<Result<(), CellError>>)> = Vec::new();
     let mut spawn = |name: &'static str, f: Job| -> Result<(), CellError> {
+        // A node that fails stops the whole cell: the others must not go on without it.
+        let stop_all = stop.clone();
+        let f = move || {
+            let r = f();
+            if r.is_err() {
+                stop_all.store(true, Ordering::Relaxed);
+            }
+            r
+        };
         let h = std::thread::Builder::new().name(name.into()).spawn(f).map_err(|e| err("thread")(&e))?;
         threads.push((name, h));
         Ok(())

@@ -54,6 +54,12 @@ pub struct DecisionNode {
 }
 
 impl DecisionNode {
+    fn sent_utime(&self) -> i64 {
+        self.last_task.as_ref().map_or(0, |t| t.utime)
+    }
+}
+
+impl DecisionNode {
     /// A node around `machine`.
     pub fn new(machine: Machine, cfg: CellConfig, check: CheckSettings) -> DecisionNode {
         DecisionNode {
@@ -129,8 +135,12 @@ impl DecisionNode {
             if !msg.task_reached && !msg.stalled {
                 self.last_feedback = key;
             }
-        } else if msg.flags & hrc::ControlStatus::FLAG_TASK_REJECTED != 0 && expected != 0 {
-            // The controller keeps its old task when it refuses a new one.
+        } else if msg.flags & hrc::ControlStatus::FLAG_TASK_REJECTED != 0
+            && expected != 0
+            && msg.utime > self.sent_utime()
+        {
+            // The controller keeps its old task when it refuses a new one; statuses from
+            // before the new task was sent still carry an older refusal and do not count.
             self.rejected_for += 1;
             if self.rejected_for == 3 {
                 let fb = ControlFeedback {
@@ -356,7 +366,10 @@ pub fn run_decision(
             }
         }
         out.extend(node.on_tick(now));
-        publish(lcm, &out)?;
+        if let Err(e) = publish(lcm, &out) {
+            // Lost messages are re-sent (tasks) or answered by timers (checks, replies).
+            eprintln!("decision: publish failed: {e}");
+        }
         let v = node.machine().view();
         let key = (
             phase_code(v.phase),
@@ -367,7 +380,9 @@ pub fn run_decision(
         );
         if last_state != Some(key) || now - last_publish >= 500_000 {
             let msg = node.state_msg(now);
-            lcm.publish(channels::DECISION_STATE, &msg)?;
+            if let Err(e) = lcm.publish(channels::DECISION_STATE, &msg) {
+                eprintln!("decision: publish failed: {e}");
+            }
             on_state(&msg, node);
             last_state = Some(key);
             last_publish = now;

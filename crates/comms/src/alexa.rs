@@ -54,6 +54,9 @@ pub struct AlexaRequest {
     pub session_id: String,
     /// `request.locale`.
     pub locale: String,
+    /// The proposal this session last heard (`session.attributes.proposalId`, set by
+    /// [`speak_proposal`]).
+    pub proposal_id: Option<i64>,
     /// What it asks.
     pub kind: RequestKind,
 }
@@ -135,6 +138,7 @@ impl AlexaRequest {
             request_id: text(request.get("requestId")),
             session_id: text(v.pointer("/session/sessionId")),
             locale: text(request.get("locale")),
+            proposal_id: v.pointer("/session/attributes/proposalId").and_then(Value::as_i64),
             kind,
         })
     }
@@ -161,6 +165,14 @@ pub fn speak(speech: &str, reprompt: Option<&str>, keep_open: bool) -> Value {
         response["reprompt"] = json!({ "outputSpeech": { "type": "PlainText", "text": clip(r) } });
     }
     json!({ "version": "1.0", "sessionAttributes": {}, "response": response })
+}
+
+/// A proposal: the session stays open with `reprompt`, and remembers which proposal the
+/// operator heard, so that the yes or no answers that one.
+pub fn speak_proposal(speech: &str, reprompt: &str, proposal_id: i64) -> Value {
+    let mut v = speak(speech, Some(reprompt), false);
+    v["sessionAttributes"] = json!({ "proposalId": proposal_id });
+    v
 }
 
 /// The empty response (SessionEndedRequest, unknown request types).
@@ -197,6 +209,7 @@ mod tests {
         .unwrap();
         let r = AlexaRequest::from_envelope(&v).unwrap();
         assert_eq!(r.session_id, "s1");
+        assert_eq!(r.proposal_id, None);
         assert_eq!(
             r.kind,
             RequestKind::Intent {
@@ -239,6 +252,17 @@ mod tests {
             let v: Value = serde_json::from_str(body).unwrap();
             assert_eq!(AlexaRequest::from_envelope(&v).unwrap_err().0, why, "{body}");
         }
+    }
+
+    #[test]
+    fn a_proposal_is_remembered_in_the_session() {
+        let r = speak_proposal("Shall I?", "Yes or no?", 77);
+        assert_eq!(r["sessionAttributes"]["proposalId"], 77);
+        assert_eq!(r["response"]["shouldEndSession"], false);
+        // Alexa returns the attributes with the next request of the session.
+        let mut next = request_envelope("a", "s", "r", "2026-12-14T06:00:00Z", Some(("AMAZON.YesIntent", &[])));
+        next["session"]["attributes"] = r["sessionAttributes"].clone();
+        assert_eq!(AlexaRequest::from_envelope(&next).unwrap().proposal_id, Some(77));
     }
 
     #[test]

@@ -28,7 +28,8 @@ use crate::intents;
 pub struct EndpointConfig {
     /// Request verification; `None` only with `--insecure-skip-verification`.
     pub verifier: Option<Arc<Verifier>>,
-    /// How long to wait for the decision layer's reply (Alexa allows about 8 s).
+    /// The answer's deadline from the request's arrival: reading, verification and the
+    /// decision layer's reply together (Alexa allows about 8 s).
     pub reply_timeout: Duration,
     /// Largest accepted body, bytes.
     pub max_body_bytes: usize,
@@ -138,6 +139,9 @@ struct Shared {
 }
 
 async fn handle(shared: Arc<Shared>, req: Request<Incoming>) -> Result<Response<Body>, Infallible> {
+    // One deadline from arrival: reading, verification (a cold chain download included)
+    // and the robot's reply share Alexa's budget.
+    let arrived = Instant::now();
     let s = &shared;
     if req.method() != Method::POST {
         s.stats.bad_requests.fetch_add(1, Ordering::Relaxed);
@@ -190,12 +194,13 @@ async fn handle(shared: Arc<Shared>, req: Request<Incoming>) -> Result<Response<
             return Ok(refuse(StatusCode::BAD_REQUEST, e.0));
         }
     };
-    let answer = answer(s, request).await;
+    let left = s.cfg.reply_timeout.saturating_sub(arrived.elapsed()).max(Duration::from_millis(100));
+    let answer = answer(s, request, left).await;
     s.stats.answered.fetch_add(1, Ordering::Relaxed);
     Ok(reply(StatusCode::OK, answer))
 }
 
-async fn answer(s: &Shared, request: AlexaRequest) -> Value {
+async fn answer(s: &Shared, request: AlexaRequest, reply_within: Duration) -> Value {
     let (intent, slots, launch) = match request.kind {
         RequestKind::SessionEnded { reason, error } => {
             if !error.is_empty() {
@@ -213,14 +218,18 @@ async fn answer(s: &Shared, request: AlexaRequest) -> Value {
         RequestKind::Launch => (intents::names::LAUNCH.to_owned(), Vec::new(), true),
         RequestKind::Intent { name, slots } => (name, slots, false),
     };
-    let ask = Ask {
-        channel: "alexa".into(),
-        session_id: request.session_id,
-        intent,
-        slots: slots.into_iter().map(|sl| (sl.name, sl.value, sl.resolved_id)).collect(),
-        text: String::new(),
-    };
-    match s.gateway.ask(&ask, s.cfg.reply_timeout).await {
+    let mut slots: Vec<(String, String, String)> =
+        slots.into_iter().map(|sl| (sl.name, sl.value, sl.resolved_id)).collect();
+    if let Some(id) = request.proposal_id
+        && (intent == intents::names::YES || intent == intents::names::NO)
+    {
+        slots.push((intents::names::SLOT_PROPOSAL.into(), id.to_string(), String::new()));
+    }
+    let ask = Ask { channel: "alexa".into(), session_id: request.session_id, intent, slots, text: String::new() };
+    match s.gateway.ask(&ask, reply_within).await {
+        Ok(Some(u)) if u.expects_answer && u.proposal_id != 0 => {
+            alexa::speak_proposal(&u.text, PROPOSAL_REPROMPT, u.proposal_id)
+        }
         Ok(Some(u)) if u.expects_answer => alexa::speak(&u.text, Some(PROPOSAL_REPROMPT), false),
         Ok(Some(u)) if launch => alexa::speak(&u.text, Some(LAUNCH_REPROMPT), false),
         // A plain answer ends the session; the operator speaks again with the wake word.

@@ -18,7 +18,18 @@ enum Waiter {
     Blocking(mpsc::Sender<hrc::RobotUtterance>),
 }
 
-type Waiters = Arc<Mutex<HashMap<i64, Waiter>>>;
+/// Waiting requests, and the ids of requests whose wait ended without a reply (their
+/// reply, when it comes, is passed on as robot speech so that it is not lost).
+#[derive(Default)]
+struct Pending {
+    waiting: HashMap<i64, Waiter>,
+    expired: std::collections::VecDeque<i64>,
+}
+
+/// How many expired request ids are remembered.
+const EXPIRED_KEPT: usize = 256;
+
+type Waiters = Arc<Mutex<Pending>>;
 type Listeners = Arc<Mutex<Vec<mpsc::Sender<hrc::RobotUtterance>>>>;
 
 /// Sends operator requests and routes the replies. One router thread per gateway.
@@ -93,13 +104,23 @@ impl BusGateway {
                 .spawn(move || {
                     while !stop.load(Ordering::Relaxed) {
                         let Ok(Some(Ok(u))) = utterances.recv_timeout(Duration::from_millis(50)) else { continue };
-                        let u = u.msg;
+                        let mut u = u.msg;
                         if u.reply_to != 0 {
-                            let w = waiting.lock().unwrap_or_else(PoisonError::into_inner).remove(&u.reply_to);
-                            match w {
+                            let mut p = waiting.lock().unwrap_or_else(PoisonError::into_inner);
+                            match p.waiting.remove(&u.reply_to) {
                                 Some(Waiter::Async(tx)) => drop(tx.send(u.clone())),
                                 Some(Waiter::Blocking(tx)) => drop(tx.send(u.clone())),
-                                None => {}
+                                None => {
+                                    // A reply to our request that came too late: nobody
+                                    // heard it, so it is spoken as robot speech.
+                                    if let Some(i) = p.expired.iter().position(|id| *id == u.reply_to) {
+                                        p.expired.remove(i);
+                                        u.reply_to = 0;
+                                        if u.kind == hrc::RobotUtterance::KIND_REPLY {
+                                            u.kind = hrc::RobotUtterance::KIND_ANNOUNCEMENT;
+                                        }
+                                    }
+                                }
                             }
                         }
                         let mut l = listeners.lock().unwrap_or_else(PoisonError::into_inner);
@@ -144,39 +165,56 @@ impl BusGateway {
         }
     }
 
-    /// Registers the waiter under a new request id and publishes the request.
-    fn send(&self, ask: &Ask, waiter: Waiter) -> Result<i64, BusError> {
+    /// Registers the waiter under a new request id and publishes the request. The guard
+    /// forgets the waiter however the wait ends (also when the caller's future is dropped).
+    fn send(&self, ask: &Ask, waiter: Waiter) -> Result<WaitGuard<'_>, BusError> {
         let msg = self.message(ask);
-        self.waiting.lock().unwrap_or_else(PoisonError::into_inner).insert(msg.request_id, waiter);
-        match self.lcm.publish(channels::OPERATOR_REQUEST, &msg) {
-            Ok(()) => Ok(msg.request_id),
-            Err(e) => {
-                self.forget(msg.request_id);
-                Err(e)
-            }
-        }
+        self.waiting.lock().unwrap_or_else(PoisonError::into_inner).waiting.insert(msg.request_id, waiter);
+        let guard = WaitGuard { gateway: self, id: msg.request_id };
+        self.lcm.publish(channels::OPERATOR_REQUEST, &msg)?;
+        Ok(guard)
     }
 
     /// Publishes the request and waits up to `timeout` for its reply.
     pub async fn ask(&self, ask: &Ask, timeout: Duration) -> Result<Option<hrc::RobotUtterance>, BusError> {
         let (tx, rx) = oneshot::channel();
-        let id = self.send(ask, Waiter::Async(tx))?;
-        let reply = tokio::time::timeout(timeout, rx).await.ok().and_then(Result::ok);
-        self.forget(id);
-        Ok(reply)
+        let _guard = self.send(ask, Waiter::Async(tx))?;
+        Ok(tokio::time::timeout(timeout, rx).await.ok().and_then(Result::ok))
     }
 
     /// [`BusGateway::ask`] for threads without a runtime (the text channel).
     pub fn ask_blocking(&self, ask: &Ask, timeout: Duration) -> Result<Option<hrc::RobotUtterance>, BusError> {
         let (tx, rx) = mpsc::channel();
-        let id = self.send(ask, Waiter::Blocking(tx))?;
-        let reply = rx.recv_timeout(timeout).ok();
-        self.forget(id);
-        Ok(reply)
+        let _guard = self.send(ask, Waiter::Blocking(tx))?;
+        Ok(rx.recv_timeout(timeout).ok())
+    }
+
+    /// Requests waiting for a reply now.
+    pub fn waiting(&self) -> usize {
+        self.waiting.lock().unwrap_or_else(PoisonError::into_inner).waiting.len()
     }
 
     fn forget(&self, id: i64) {
-        self.waiting.lock().unwrap_or_else(PoisonError::into_inner).remove(&id);
+        let mut p = self.waiting.lock().unwrap_or_else(PoisonError::into_inner);
+        if p.waiting.remove(&id).is_some() {
+            // Still waiting: the reply did not come in time.
+            if p.expired.len() == EXPIRED_KEPT {
+                p.expired.pop_front();
+            }
+            p.expired.push_back(id);
+        }
+    }
+}
+
+/// Forgets a waiter when its wait ends.
+struct WaitGuard<'a> {
+    gateway: &'a BusGateway,
+    id: i64,
+}
+
+impl Drop for WaitGuard<'_> {
+    fn drop(&mut self) {
+        self.gateway.forget(self.id);
     }
 }
 

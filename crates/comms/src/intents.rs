@@ -53,6 +53,9 @@ pub mod names {
     pub const SLOT_TASK: &str = "task";
     /// Slot of SetSpeedIntent.
     pub const SLOT_PERCENT: &str = "percent";
+    /// Not a skill slot: the proposal the voice session last heard, added by the
+    /// endpoint from the session's attributes to a yes or no.
+    pub const SLOT_PROPOSAL: &str = "proposal_id";
 }
 
 /// Every intent the skill declares and the decision node acts on.
@@ -125,6 +128,12 @@ pub fn parse_number(s: &str) -> Option<f64> {
     ORDINALS.iter().position(|w| *w == s).map(|i| (i + 1) as f64)
 }
 
+/// The proposal a yes or no answers, when the channel knows it (the voice endpoint keeps
+/// it in the session: slot [`names::SLOT_PROPOSAL`]).
+fn proposal_heard(req: &hrc::OperatorRequest) -> Option<i64> {
+    slot(req, names::SLOT_PROPOSAL).and_then(|s| s.value.parse().ok()).filter(|id| *id != 0)
+}
+
 /// What the decision layer makes of a request. Unknown intents and unusable slot values
 /// become [`Command::NotUnderstood`] with words that can be spoken back.
 pub fn command(req: &hrc::OperatorRequest) -> Command {
@@ -141,8 +150,8 @@ pub fn command(req: &hrc::OperatorRequest) -> Command {
         names::STATUS | names::LAUNCH | names::NAVIGATE_HOME => Command::Status,
         names::WHY => Command::Why,
         names::SKIP => Command::Skip,
-        names::YES => Command::Yes,
-        names::NO => Command::No,
+        names::YES => Command::Yes(proposal_heard(req)),
+        names::NO => Command::No(proposal_heard(req)),
         names::STOP => Command::Stop,
         names::CANCEL => Command::Cancel,
         names::PAUSE => Command::Pause,
@@ -259,9 +268,9 @@ mod tests {
     #[test]
     fn typed_requests_map_to_commands() {
         let cases: &[(&str, Command)] = &[
-            ("yes", Command::Yes),
-            ("Yes, go ahead.", Command::Yes),
-            ("no", Command::No),
+            ("yes", Command::Yes(None)),
+            ("Yes, go ahead.", Command::Yes(None)),
+            ("no", Command::No(None)),
             ("stop!", Command::Stop),
             ("cancel", Command::Cancel),
             ("pause", Command::Pause),
@@ -298,6 +307,9 @@ mod tests {
         assert_eq!(command(&r), Command::NotUnderstood("task ?".into()));
         r.slots.clear();
         assert!(matches!(command(&r), Command::NotUnderstood(_)));
+        let mut yes = hrc::OperatorRequest { intent: names::YES.into(), ..Default::default() };
+        yes.slots.push(hrc::Slot { name: names::SLOT_PROPOSAL.into(), value: "42".into(), resolved_id: String::new() });
+        assert_eq!(command(&yes), Command::Yes(Some(42)));
         let unknown = hrc::OperatorRequest { intent: "OrderPizzaIntent".into(), ..Default::default() };
         assert_eq!(command(&unknown), Command::NotUnderstood("OrderPizzaIntent".into()));
         for i in

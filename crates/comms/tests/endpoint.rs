@@ -30,12 +30,16 @@ fn responder(lcm: &Lcm, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<u32> {
             if r.intent == "SlowIntent" {
                 std::thread::sleep(Duration::from_millis(400));
             }
+            if r.intent == "LateIntent" {
+                std::thread::sleep(Duration::from_millis(700));
+            }
             let propose = r.intent == "ProposeIntent";
             let u = hrc::RobotUtterance {
                 reply_to: r.request_id,
                 kind: if propose { hrc::RobotUtterance::KIND_PROPOSAL } else { hrc::RobotUtterance::KIND_REPLY },
                 text: format!("heard {} {:?}", r.intent, r.slots.iter().map(|s| &s.value).collect::<Vec<_>>()),
                 expects_answer: propose,
+                proposal_id: if propose { 9 } else { 0 },
                 ..Default::default()
             };
             lcm.publish(channels::ROBOT_UTTERANCE, &u).expect("publish");
@@ -48,6 +52,7 @@ struct Endpoint {
     addr: SocketAddr,
     stop: Arc<AtomicBool>,
     stats: Arc<EndpointStats>,
+    gateway: Arc<BusGateway>,
     server: Option<tokio::task::JoinHandle<std::io::Result<()>>>,
     responder: Option<std::thread::JoinHandle<u32>>,
 }
@@ -68,8 +73,8 @@ async fn start(cfg: EndpointConfig) -> Endpoint {
             }
         }
     };
-    let server = tokio::spawn(serve(listener, cfg, gateway, stats.clone(), shutdown));
-    Endpoint { addr, stop, stats, server: Some(server), responder: Some(responder) }
+    let server = tokio::spawn(serve(listener, cfg, gateway.clone(), stats.clone(), shutdown));
+    Endpoint { addr, stop, stats, gateway, server: Some(server), responder: Some(responder) }
 }
 
 impl Endpoint {
@@ -103,6 +108,7 @@ async fn intents_become_requests_and_proposals_keep_the_session_open() {
     assert_eq!(v["response"]["shouldEndSession"], true);
     let (_, v) = post_json(e.addr, envelope(Some(("ProposeIntent", &[])))).await;
     assert_eq!(v["response"]["shouldEndSession"], false);
+    assert_eq!(v["sessionAttributes"]["proposalId"], 9, "the session remembers which question it heard");
     assert_eq!(v["response"]["reprompt"]["outputSpeech"]["text"], hrc_comms::endpoint::PROPOSAL_REPROMPT);
     let (_, v) = post_json(e.addr, envelope(None)).await;
     assert_eq!(v["response"]["outputSpeech"]["text"], "heard LaunchRequest []");
@@ -146,6 +152,15 @@ async fn a_missing_reply_is_answered_in_time_and_wrong_requests_get_http_errors(
     assert_eq!(status, 200);
     assert_eq!(v["response"]["outputSpeech"]["text"], hrc_comms::endpoint::NO_REPLY);
     assert_eq!(e.stats.reply_timeouts.load(Ordering::Relaxed), 1);
+    // A reply that comes after the deadline is not lost: it is passed on as robot speech.
+    let heard = e.gateway.listen();
+    let (_, v) = post_json(e.addr, envelope(Some(("LateIntent", &[])))).await;
+    assert_eq!(v["response"]["outputSpeech"]["text"], hrc_comms::endpoint::NO_REPLY);
+    let late = tokio::task::spawn_blocking(move || heard.recv_timeout(Duration::from_secs(3))).await.expect("join");
+    let late = late.expect("the late reply reaches the listeners");
+    assert_eq!((late.reply_to, late.kind), (0, hrc::RobotUtterance::KIND_ANNOUNCEMENT));
+    assert!(hrc_comms::sinks::is_robot_initiated(&late) && late.text.starts_with("heard LateIntent"));
+    assert_eq!(e.gateway.waiting(), 0, "no waiter left behind");
     for (body, want) in [
         (b"{}".to_vec(), "no request object"),
         (b"[1,2]".to_vec(), "no request object"),

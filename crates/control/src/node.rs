@@ -464,6 +464,10 @@ impl ControllerNode {
                 s.solve_time_us = 0.0;
                 s.iterations = 0;
                 s.task_reached = false;
+                // No progress can be judged while the command is held at zero: the stall
+                // window starts again when the QP runs, and the flag is this task's own.
+                self.progress = None;
+                s.stalled = self.stalled;
             }
             Some((out, us)) => {
                 s.qp_status = match out.status {

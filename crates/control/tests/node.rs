@@ -217,3 +217,27 @@ fn a_stop_task_commands_zero_at_once_and_hold_decelerates() {
     assert_eq!(cmd.reason, hrc::JointVelocityCommand::REASON_TRACKING);
     assert!(cmd.qd_radps.iter().any(|v| v.abs() > 1e-3), "a hold ramps down: {:?}", cmd.qd_radps);
 }
+
+#[test]
+fn a_new_task_does_not_inherit_the_stall_flag_while_the_qp_is_not_run() {
+    let mut n = node();
+    // A goal behind the TurtleBot: the task stalls.
+    n.on_task(&task(1, [-0.6, -0.4, 0.1])).expect("valid");
+    let blocker = hrc_control::mocap_frame(&[("turtlebot", [-0.6, -0.4, 0.1]), ("operator_hand", [-1.35, 0.9, 0.3])]);
+    let mut stalled = false;
+    let mut t = 0;
+    for i in 0..2000 {
+        t = i * 2 * MS;
+        n.on_state(&state(i, HOME), t);
+        n.on_mocap(&blocker, t);
+        stalled |= n.tick(t).1.stalled;
+    }
+    assert!(stalled, "the blocked task stalls (the arm does not move in this test)");
+    // New task while mocap is stale: the QP does not run, and the new task is not stalled.
+    n.on_task(&task(2, [-0.75, 0.15, 0.1])).expect("valid");
+    n.on_state(&state(3000, HOME), t + 200 * MS);
+    let (_, s) = n.tick(t + 200 * MS);
+    assert_ne!(s.flags & hrc::ControlStatus::FLAG_MOCAP_STALE, 0);
+    assert_eq!(s.task_id, 2);
+    assert!(!s.stalled, "the stall belonged to task 1");
+}

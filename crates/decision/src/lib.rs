@@ -107,10 +107,11 @@ pub enum Command {
     Status,
     /// Why (did the last thing fail)?
     Why,
-    /// Yes (accepts a proposal).
-    Yes,
-    /// No (rejects a proposal).
-    No,
+    /// Yes (accepts a proposal). With the id of the proposal the operator heard, a yes
+    /// to a question that is no longer open is refused.
+    Yes(Option<i64>),
+    /// No (rejects a proposal), with the proposal's id when known.
+    No(Option<i64>),
     /// Cancel: rejects a proposal or a check in flight, otherwise stops.
     Cancel,
     /// What can I say?

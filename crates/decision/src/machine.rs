@@ -46,6 +46,8 @@ struct Proposal {
     proposal_id: i64,
     cursor: Cursor,
     motion: Motion,
+    /// What was said.
+    text: String,
 }
 
 /// Where a resume goes.
@@ -77,6 +79,8 @@ pub struct Machine {
     last_said: String,
     last_reason: String,
     controller_task_id: i64,
+    /// The controller's task in force carries an agreed relaxation.
+    controller_relaxed: bool,
     stats: Stats,
 }
 
@@ -103,6 +107,7 @@ impl Machine {
             last_said: String::new(),
             last_reason: String::new(),
             controller_task_id: 0,
+            controller_relaxed: false,
             stats: Stats::default(),
         })
     }
@@ -212,7 +217,10 @@ impl Machine {
                 Some(c) => format!("I am checking how to {} in the simulation.", c.motion.label),
                 None => "I am checking.".into(),
             },
-            Phase::Propose => "I am waiting for your answer to my proposal.".into(),
+            Phase::Propose => match &self.proposal {
+                Some(p) => format!("I am waiting for your answer: {}", p.text),
+                None => "I am waiting for your answer to my proposal.".into(),
+            },
             Phase::Execute => match &self.active {
                 Some(a) => {
                     format!("I am going to {} at {:.0} percent speed.", a.motion.label, a.motion.speed_scale * 100.0)
@@ -261,9 +269,12 @@ impl Machine {
     }
 
     /// Makes `motion` the controller's task and enters Execute (or Home).
-    fn execute(&mut self, goal: Goal, motion: Motion, agreed: bool, out: &mut Vec<Action>) {
+    fn execute(&mut self, goal: Goal, mut motion: Motion, agreed: bool, out: &mut Vec<Action>) {
+        // The operator's newest speed; an agreed alternative never faster than agreed.
+        motion.speed_scale = if agreed { motion.speed_scale.min(self.speed) } else { self.speed };
         let task_id = self.id();
         self.controller_task_id = task_id;
+        self.controller_relaxed = agreed && !motion.relaxed.is_empty();
         self.phase = if goal == Goal::Home { Phase::Home } else { Phase::Execute };
         out.push(Action::Move { task_id, motion: motion.clone() });
         out.push(Action::StartTimer { timer: Timer::Motion(task_id), after_s: self.settings.motion_timeout_s });
@@ -273,12 +284,14 @@ impl Machine {
     fn hold(&mut self, out: &mut Vec<Action>) {
         let task_id = self.id();
         self.controller_task_id = task_id;
+        self.controller_relaxed = false;
         out.push(Action::Hold { task_id });
     }
 
     fn stop_motion(&mut self, out: &mut Vec<Action>) {
         let task_id = self.id();
         self.controller_task_id = task_id;
+        self.controller_relaxed = false;
         out.push(Action::Stop { task_id });
     }
 
@@ -306,6 +319,11 @@ impl Machine {
         after_stall: bool,
         out: &mut Vec<Action>,
     ) {
+        // A relaxation holds for its motion only: nominal limits while the next is checked.
+        if self.controller_relaxed {
+            self.active = None;
+            self.hold(out);
+        }
         let check_id = self.id();
         self.stats.checks += 1;
         out.push(Action::Check { check_id, motion: motion.clone(), allow_relaxation: true });
@@ -341,9 +359,11 @@ impl Machine {
         }
     }
 
-    /// Drops a check in flight, answering its request if it had one.
+    /// Drops a check in flight, answering its request if it had one. A motion still in
+    /// force (the check followed its stall) is dropped too; callers hold or stop.
     fn drop_check(&mut self, why: &str, out: &mut Vec<Action>) -> Option<Cursor> {
         let c = self.check.take()?;
+        self.active = None;
         if let Some(id) = c.reply_to {
             self.say(out, Some(id), why.to_owned());
         }
@@ -414,6 +434,12 @@ impl Machine {
                         }
                         self.start_step(Cursor { task: t, step: 0 }, reply, out)
                     }
+                    Phase::Check | Phase::Propose | Phase::Execute | Phase::Paused
+                        if self.current_cursor().is_some_and(|c| c.task == t) =>
+                    {
+                        let name = self.job.tasks[t].name.clone();
+                        self.say(out, reply, words::already_on(&name));
+                    }
                     Phase::Home | Phase::Check | Phase::Propose | Phase::Execute | Phase::Paused => {
                         self.queue.push_back((id, Command::DoTask(t)));
                         let name = self.job.tasks[t].name.clone();
@@ -467,6 +493,7 @@ impl Machine {
                     let c = self.drop_check(words::CANCELLED, out);
                     self.retry = c;
                     self.phase = Phase::Idle;
+                    self.hold(out);
                     self.say(out, reply, words::CANCELLED.into());
                 }
                 _ => self.stop(id, out),
@@ -544,11 +571,23 @@ impl Machine {
                 };
                 self.say(out, reply, text);
             }
-            Command::Yes => match self.phase {
+            Command::Yes(heard) | Command::No(heard)
+                if self.phase == Phase::Propose && heard.is_some() && heard != self.pending_proposal() =>
+            {
+                // The operator answers a question that is no longer open.
+                let text = words::answer_stale(self.proposal.as_ref().map_or("", |p| p.text.as_str()));
+                out.push(Action::Say(Utterance {
+                    reply_to: reply,
+                    kind: UtteranceKind::Proposal,
+                    text,
+                    proposal_id: self.pending_proposal(),
+                }));
+            }
+            Command::Yes(_) => match self.phase {
                 Phase::Propose => self.accept(id, out),
                 _ => self.say(out, reply, words::NOTHING_TO_ANSWER.into()),
             },
-            Command::No => match self.phase {
+            Command::No(_) => match self.phase {
                 Phase::Propose => self.reject(id, out),
                 _ => self.say(out, reply, words::NOTHING_TO_ANSWER.into()),
             },
@@ -661,7 +700,7 @@ impl Machine {
                 out.push(Action::Say(Utterance {
                     reply_to: check.reply_to,
                     kind: UtteranceKind::Proposal,
-                    text,
+                    text: text.clone(),
                     proposal_id: Some(proposal_id),
                 }));
                 out.push(Action::StartTimer {
@@ -672,7 +711,7 @@ impl Machine {
                     self.active = None;
                     self.hold(out);
                 }
-                self.proposal = Some(Proposal { proposal_id, cursor: check.cursor, motion });
+                self.proposal = Some(Proposal { proposal_id, cursor: check.cursor, motion, text });
                 self.phase = Phase::Propose;
             }
             None => {
@@ -693,16 +732,18 @@ impl Machine {
             return;
         }
         if let Some(why) = c.rejected {
-            return self.motion_failed(&words::refused(&why), out);
+            return self.motion_refused(&words::refused(&why), out);
         }
         if c.reached {
             let goal = a.goal.clone();
             self.active = None;
             match goal {
                 Goal::Home => {
-                    if self.tasks_done() == self.job.tasks.len() && self.tasks_done() > 0 {
-                        self.phase = Phase::JobEnd;
-                        self.hold(out);
+                    let started = self.done.iter().chain(&self.skipped).any(|d| *d);
+                    if !self.queue.is_empty() {
+                        self.after_motion(out);
+                    } else if started && self.next_task().is_none() {
+                        self.finish_job(out);
                     } else {
                         self.phase = Phase::Idle;
                         self.hold(out);
@@ -729,7 +770,33 @@ impl Machine {
         }
     }
 
-    /// The motion in force failed (stalled, timed out, refused by the controller).
+    /// The controller refused the motion: checking it again would not help.
+    fn motion_refused(&mut self, reason: &str, out: &mut Vec<Action>) {
+        let Some(a) = self.active.take() else { return };
+        self.stats.failures += 1;
+        self.last_reason = reason.to_owned();
+        match (self.settings.mode, &a.goal) {
+            (Mode::Bidirectional, Goal::Step(c)) => {
+                self.retry = Some(*c);
+                self.phase = Phase::Idle;
+                self.hold(out);
+                self.say(out, None, words::cannot(reason));
+            }
+            (Mode::Bidirectional, Goal::Home) => {
+                self.active = Some(a);
+                self.phase = Phase::Blocked;
+                self.hold(out);
+                self.say(out, None, words::blocked(reason));
+            }
+            (Mode::OneWay, _) => {
+                self.active = Some(a);
+                self.phase = Phase::Blocked;
+                self.hold(out);
+            }
+        }
+    }
+
+    /// The motion in force failed (stalled or timed out).
     fn motion_failed(&mut self, reason: &str, out: &mut Vec<Action>) {
         let Some(a) = self.active.clone() else { return };
         self.stats.failures += 1;

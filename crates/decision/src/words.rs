@@ -59,6 +59,18 @@ pub fn job_done_skipped(done: usize, tasks: usize, skipped: usize) -> String {
     }
 }
 
+pub fn already_on(name: &str) -> String {
+    format!("I am already on {name}.")
+}
+
+pub fn answer_stale(current: &str) -> String {
+    if current.is_empty() {
+        "That question is no longer open.".into()
+    } else {
+        format!("That question is no longer open. {current}")
+    }
+}
+
 pub fn skipping(name: &str) -> String {
     format!("Skipping {name}.")
 }

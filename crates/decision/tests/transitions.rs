@@ -112,8 +112,8 @@ impl Harness {
             EventKind::Repeat => req(Command::Repeat),
             EventKind::Status => req(Command::Status),
             EventKind::Why => req(Command::Why),
-            EventKind::Yes => req(Command::Yes),
-            EventKind::No => req(Command::No),
+            EventKind::Yes => req(Command::Yes(None)),
+            EventKind::No => req(Command::No(None)),
             EventKind::Cancel => req(Command::Cancel),
             EventKind::Help => req(Command::Help),
             EventKind::NotUnderstood => req(Command::NotUnderstood("paint it blue".into())),
@@ -302,7 +302,7 @@ fn expected_bidirectional(p: Phase) -> [Phase; 33] {
         I => [I, C, I, C, H, I, I, I, I, T, I, C, I, I, I, I, I, I, T, I, I, I, I, I, I, I, I, I, I, I, I, I, I],
         C => [C, C, C, C, C, C, C, C, C, T, P, C, C, C, C, C, C, C, I, C, C, X, R, I, C, C, C, C, C, I, C, C, C],
         R => [R, R, R, R, R, R, R, R, R, T, P, R, C, R, R, R, X, I, I, R, R, R, R, R, R, R, R, R, R, R, I, R, R],
-        X => [X, X, X, X, X, X, X, X, X, T, P, X, X, X, X, X, X, X, T, X, X, X, X, X, X, C, C, C, X, X, X, C, X],
+        X => [X, X, X, X, X, X, X, X, X, T, P, X, X, X, X, X, X, X, T, X, X, X, X, X, X, C, C, I, X, X, X, C, X],
         P => [P, P, P, X, P, P, P, P, P, T, P, X, C, P, P, P, P, P, T, P, P, P, P, P, P, P, P, P, P, P, P, P, P],
         T => [T, C, T, C, H, T, T, T, T, T, T, C, C, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T],
         B => [B, C, B, H, H, B, B, B, B, T, B, H, B, B, B, B, B, B, T, B, B, B, B, B, B, B, B, B, B, B, B, B, B],
@@ -446,7 +446,7 @@ fn the_paper_job_with_a_blocked_place_is_proposed_accepted_and_completed() {
     assert_eq!(proposal.reply_to, None, "the job went on by itself, so the proposal is an announcement");
     assert_eq!(h.m.view().pending_proposal_id, proposal.proposal_id.unwrap());
     // Yes: the relaxed motion is commanded with exactly the alternative's values.
-    let (_, out) = h.ask(Command::Yes);
+    let (_, out) = h.ask(Command::Yes(None));
     let motion = out
         .iter()
         .find_map(|a| match a {
@@ -498,7 +498,7 @@ fn one_way_blocked_task_fails_silently_and_why_has_no_answer() {
 #[test]
 fn rejecting_a_proposal_waits_and_continue_retries_the_same_step() {
     let mut h = Harness::into_phase(Mode::Bidirectional, Phase::Propose);
-    let (_, out) = h.ask(Command::No);
+    let (_, out) = h.ask(Command::No(None));
     assert!(out.iter().any(|a| matches!(a, Action::Hold { .. })));
     assert_eq!(h.m.phase(), Phase::Idle);
     assert_eq!(h.m.stats().proposals_rejected, 1);
@@ -525,7 +525,7 @@ fn a_stop_cancels_an_agreed_relaxation_and_resume_checks_again() {
     // Found by the random sequences: stop during an agreed relaxed motion, then continue,
     // re-issued the relaxed motion without a new yes.
     let mut h = Harness::into_phase(Mode::Bidirectional, Phase::Propose);
-    let (_, out) = h.ask(Command::Yes);
+    let (_, out) = h.ask(Command::Yes(None));
     assert!(out.iter().any(|a| matches!(a, Action::Move { motion, .. } if !motion.relaxed.is_empty())));
     h.ask(Command::Stop);
     let (_, out) = h.ask(Command::Continue);
@@ -534,7 +534,7 @@ fn a_stop_cancels_an_agreed_relaxation_and_resume_checks_again() {
     assert_eq!(h.m.phase(), Phase::Check);
     // A pause keeps the agreement: resume goes on with the same relaxed motion.
     let mut h = Harness::into_phase(Mode::Bidirectional, Phase::Propose);
-    h.ask(Command::Yes);
+    h.ask(Command::Yes(None));
     h.ask(Command::Pause);
     let (_, out) = h.ask(Command::Resume);
     assert!(out.iter().any(|a| matches!(a, Action::Move { motion, .. } if !motion.relaxed.is_empty())), "{out:?}");
@@ -560,9 +560,78 @@ fn skip_gives_up_a_blocked_task_and_the_job_still_ends() {
 }
 
 #[test]
+fn an_agreed_relaxation_ends_with_its_motion() {
+    // Review finding: after the relaxed place was reached, the controller kept the
+    // relaxed task while the next step was checked.
+    let mut h = Harness::into_phase(Mode::Bidirectional, Phase::Propose);
+    h.ask(Command::Yes(None));
+    let out = h.reached();
+    let hold = out.iter().position(|a| matches!(a, Action::Hold { .. })).expect("a nominal hold");
+    let check = out.iter().position(|a| matches!(a, Action::Check { .. })).expect("the next check");
+    assert!(hold < check, "{out:?}");
+}
+
+#[test]
+fn cancel_after_a_stall_holds_the_arm() {
+    let mut h = Harness::into_phase(Mode::Bidirectional, Phase::Execute);
+    let e = h.event(K::CtlStalled);
+    h.feed(e);
+    assert_eq!(h.m.phase(), Phase::Check);
+    let (_, out) = h.ask(Command::Cancel);
+    assert!(out.iter().any(|a| matches!(a, Action::Hold { .. })), "the stalled motion must not go on: {out:?}");
+    // Its late "reached" changes nothing.
+    let out = h.reached();
+    assert!(out.is_empty(), "{out:?}");
+}
+
+#[test]
+fn the_speed_asked_last_is_used_when_a_motion_starts() {
+    let mut h = Harness::into_phase(Mode::Bidirectional, Phase::Idle);
+    h.ask(Command::Continue);
+    h.ask(Command::SetSpeed(0.4));
+    let out = h.predicted_ok();
+    assert!(out.iter().any(|a| matches!(a, Action::Move { motion, .. } if motion.speed_scale == 0.4)), "{out:?}");
+    // An agreed alternative never runs faster than agreed, nor than asked since.
+    let mut h = Harness::into_phase(Mode::Bidirectional, Phase::Propose);
+    h.ask(Command::SetSpeed(0.3));
+    let (_, out) = h.ask(Command::Yes(None));
+    assert!(out.iter().any(|a| matches!(a, Action::Move { motion, .. } if motion.speed_scale == 0.3)), "{out:?}");
+    let mut h = Harness::into_phase(Mode::Bidirectional, Phase::Execute);
+    h.ask(Command::Pause);
+    h.ask(Command::SetSpeed(0.2));
+    let (_, out) = h.ask(Command::Resume);
+    assert!(out.iter().any(|a| matches!(a, Action::Move { motion, .. } if motion.speed_scale == 0.2)), "{out:?}");
+}
+
+#[test]
+fn requests_queued_during_the_home_move_run_when_home_is_reached() {
+    let mut h = Harness::new(Mode::Bidirectional);
+    h.ask(Command::StartJob);
+    h.ask(Command::DoTask(1));
+    let out = h.reached();
+    assert!(out.iter().any(|a| matches!(a, Action::Check { motion, .. } if motion.label == "pick part 2")), "{out:?}");
+    // Asking for the task already in progress does not queue it again.
+    let (_, out) = h.ask(Command::DoTask(1));
+    assert!(says(&out)[0].contains("already on part 2"), "{out:?}");
+    assert_eq!(h.m.view().queued, 0);
+}
+
+#[test]
+fn a_yes_to_a_question_no_longer_open_is_refused() {
+    let mut h = Harness::into_phase(Mode::Bidirectional, Phase::Propose);
+    let current = h.proposal_id;
+    let (_, out) = h.ask(Command::Yes(Some(current - 1)));
+    assert!(!out.iter().any(|a| matches!(a, Action::Move { .. })), "{out:?}");
+    assert!(says(&out)[0].starts_with("That question is no longer open."), "{out:?}");
+    assert_eq!(h.m.phase(), Phase::Propose);
+    let (_, out) = h.ask(Command::Yes(Some(current)));
+    assert!(out.iter().any(|a| matches!(a, Action::Move { .. })), "{out:?}");
+}
+
+#[test]
 fn yes_with_nothing_pending_is_explained() {
     let mut h = Harness::into_phase(Mode::Bidirectional, Phase::Idle);
-    let (id, out) = h.ask(Command::Yes);
+    let (id, out) = h.ask(Command::Yes(None));
     assert!(matches!(&out[..], [Action::Say(u)] if u.reply_to == Some(id) && u.text.contains("not asked")));
 }
 
@@ -623,6 +692,7 @@ proptest! {
         let mut prev_phase = h.m.phase();
         // The motion the operator last agreed to (label, relaxed limits, speed).
         let mut agreed: Option<(String, Vec<Limit>, f64)> = None;
+        let mut controller_relaxed = false;
         for i in seq {
             let k = EVENTS[i];
             let e = h.event(k);
@@ -630,6 +700,16 @@ proptest! {
                 requests.push(*id);
             }
             let out = h.feed(e);
+            for a in &out {
+                match a {
+                    Action::Move { motion, .. } => controller_relaxed = !motion.relaxed.is_empty(),
+                    Action::Hold { .. } | Action::Stop { .. } => controller_relaxed = false,
+                    _ => {}
+                }
+            }
+            if matches!(h.m.phase(), Phase::Idle | Phase::Propose | Phase::JobEnd | Phase::Stopped) {
+                prop_assert!(!controller_relaxed, "a relaxed task left in force in {:?} after {:?}", h.m.phase(), k);
+            }
             for a in &out {
                 match a {
                     Action::Say(u) => {
@@ -652,6 +732,7 @@ proptest! {
                     Action::Move { .. } | Action::Stop { .. } => agreed = None,
                     Action::Check { .. } => {
                         prop_assert!(bidi);
+                        prop_assert!(!controller_relaxed, "a check while the controller keeps a relaxed task");
                         agreed = None;
                     }
                     _ => {}
