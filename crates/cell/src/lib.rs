@@ -9,6 +9,7 @@
 
 pub mod cell;
 pub mod decision_node;
+pub mod experiment;
 pub mod operator;
 
 pub use decision_node::{CheckSettings, DecisionNode, Outgoing, run_decision};

@@ -122,8 +122,24 @@ pub struct RunStats {
     pub rejected_tasks: u64,
 }
 
-/// Runs the controller on `lcm` until `stop` is set.
+/// Where the controller's loop takes the time from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Clock {
+    /// The wall clock (a real robot, a real-time plant): the watchdog ticks when states
+    /// stop.
+    Wall,
+    /// The newest UR10e state's `utime` (a plant on simulated time): a tick per state,
+    /// none without one (the plant is paused, not lost).
+    State,
+}
+
+/// Runs the controller on `lcm` until `stop` is set, on the wall clock.
 pub fn run(lcm: &Lcm, node: &mut ControllerNode, stop: &AtomicBool) -> Result<RunStats, Error> {
+    run_clocked(lcm, node, stop, Clock::Wall)
+}
+
+/// [`run`] with the clock chosen.
+pub fn run_clocked(lcm: &Lcm, node: &mut ControllerNode, stop: &AtomicBool, clock: Clock) -> Result<RunStats, Error> {
     let states = lcm.subscribe::<hrc::Ur10eState>(channels::UR10E_STATE, 64)?;
     let mocap = lcm.subscribe::<hrc::MocapFrame>(channels::MOCAP, 64)?;
     let tasks = lcm.subscribe::<hrc::ActiveTask>(channels::ACTIVE_TASK, 64)?;
@@ -131,7 +147,20 @@ pub fn run(lcm: &Lcm, node: &mut ControllerNode, stop: &AtomicBool) -> Result<Ru
     let mut stats = RunStats::default();
     while !stop.load(Ordering::Relaxed) {
         let first = states.recv_timeout(period)?;
-        let now = now_utime();
+        if clock == Clock::State && first.is_none() {
+            continue;
+        }
+        // Use the newest state; undecodable ones are counted by the subscription.
+        let mut newest = first.and_then(Result::ok);
+        while let Some(s) = states.try_recv() {
+            if let Ok(s) = s {
+                newest = Some(s);
+            }
+        }
+        let now = match (clock, &newest) {
+            (Clock::State, Some(s)) => s.msg.utime,
+            _ => now_utime(),
+        };
         while let Some(m) = mocap.try_recv() {
             if let Ok(m) = m {
                 node.on_mocap(&m.msg, now);
@@ -144,17 +173,10 @@ pub fn run(lcm: &Lcm, node: &mut ControllerNode, stop: &AtomicBool) -> Result<Ru
                 stats.rejected_tasks += 1;
             }
         }
-        // Use the newest state; undecodable ones are counted by the subscription.
-        let mut newest = first.and_then(Result::ok);
-        while let Some(s) = states.try_recv() {
-            if let Ok(s) = s {
-                newest = Some(s);
-            }
-        }
         if let Some(s) = newest {
             node.on_state(&s.msg, now);
         }
-        let (cmd, status) = node.tick(now_utime());
+        let (cmd, status) = node.tick(if clock == Clock::State { now } else { now_utime() });
         stats.ticks += 1;
         if status.flags
             & (hrc::ControlStatus::FLAG_STATE_STALE

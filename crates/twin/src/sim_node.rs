@@ -22,6 +22,21 @@ pub enum Pace {
     RealTime,
     /// One step per command answered (faster than real time where the controller is).
     Lockstep,
+    /// Lockstep on simulated time: every message carries `t0_utime` plus the simulated
+    /// time, so that a run does not depend on the wall clock (the experiment).
+    Simulated {
+        /// The `utime` of simulated time zero, µs.
+        t0_utime: i64,
+    },
+}
+
+impl Pace {
+    fn stamp(self, plant: &Plant) -> i64 {
+        match self {
+            Pace::Simulated { t0_utime } => t0_utime + (plant.time_s() * 1e6).round() as i64,
+            _ => now_utime(),
+        }
+    }
 }
 
 /// Settings of the simulated robot node.
@@ -96,8 +111,9 @@ pub fn run_sim(
     let start = Instant::now();
     let mut next_mocap = 0.0;
     let mut seq = 0i64;
+    let pace = cfg.pace;
     let apply = |c: &hrc::JointVelocityCommand, plant: &mut Plant, stats: &mut SimStats| {
-        let now = now_utime();
+        let now = pace.stamp(plant);
         if c.valid_until_utime < now {
             stats.expired_commands += 1;
             return;
@@ -106,16 +122,17 @@ pub fn run_sim(
         stats.commands += 1;
     };
     while !stop.load(Ordering::Relaxed) && cfg.duration_s.is_none_or(|d| plant.time_s() < d) {
-        // Publish what the robot measures now.
+        // Publish what the robot measures now: the mocap frame (when one is due) before
+        // the state, so that a controller woken by the state has the frame already — on
+        // simulated time the run must not depend on which thread dispatched first.
         let s = plant.measured_state();
         seq += 1;
-        state.utime = now_utime();
+        state.utime = cfg.pace.stamp(plant);
         state.seq = seq;
         state.q_rad = s.q_rad;
         state.qd_radps = s.qd_radps;
         state.tcp_pose_base = s.tcp_pose_base;
         state.controller_time_s = s.time_s;
-        lcm.publish(channels::UR10E_STATE, &state).map_err(bus)?;
         if plant.time_s() + 1e-9 >= next_mocap {
             frame.utime = state.utime;
             frame.seq += 1;
@@ -130,9 +147,10 @@ pub fn run_sim(
             stats.mocap_frames += 1;
             next_mocap += mocap_period;
         }
+        lcm.publish(channels::UR10E_STATE, &state).map_err(bus)?;
         // Commands.
         match cfg.pace {
-            Pace::Lockstep => {
+            Pace::Lockstep | Pace::Simulated { .. } => {
                 let deadline = Instant::now() + cfg.command_timeout;
                 let mut answered = false;
                 while !answered && Instant::now() < deadline && !stop.load(Ordering::Relaxed) {

@@ -259,26 +259,56 @@ pub struct TwinStats {
     pub refused: u64,
 }
 
-/// Runs the twin node on `lcm` until `stop`.
+/// Runs the twin node on `lcm` until `stop`, on the wall clock.
 pub fn run_twin(lcm: &Lcm, predictor: &Predictor, stop: &AtomicBool) -> Result<TwinStats, TwinError> {
+    run_twin_clocked(lcm, predictor, stop, hrc_control::Clock::Wall)
+}
+
+/// [`run_twin`] with the clock chosen (`State`: the newest UR10e state's `utime`).
+pub fn run_twin_clocked(
+    lcm: &Lcm,
+    predictor: &Predictor,
+    stop: &AtomicBool,
+    clock: hrc_control::Clock,
+) -> Result<TwinStats, TwinError> {
     let bus = |e: hrc_bus::BusError| TwinError::Bus(e.to_string());
-    let states = lcm.subscribe::<hrc::Ur10eState>(channels::UR10E_STATE, 16).map_err(bus)?;
-    let mocap = lcm.subscribe::<hrc::MocapFrame>(channels::MOCAP, 64).map_err(bus)?;
+    // On simulated time the plant may run far ahead of this loop's wake-ups; nothing may
+    // be dropped, or the tracked velocities would depend on thread timing.
+    let depth = if clock == hrc_control::Clock::State { 1 << 16 } else { 64 };
+    let states = lcm.subscribe::<hrc::Ur10eState>(channels::UR10E_STATE, depth).map_err(bus)?;
+    let mocap = lcm.subscribe::<hrc::MocapFrame>(channels::MOCAP, depth).map_err(bus)?;
     let requests = lcm.subscribe::<hrc::PredictionRequest>(channels::PREDICTION_REQUEST, 64).map_err(bus)?;
     let mut sync = TwinSync::new(predictor.config());
     let mut stats = TwinStats::default();
+    let mut last_state_utime = 0i64;
     while !stop.load(Ordering::Relaxed) {
         let req = requests.recv_timeout(Duration::from_millis(20)).map_err(bus)?;
-        let now = now_utime();
+        // Both queues in bus order by time stamp, so that simulated time advances as the
+        // messages were published.
+        let mut now = now_utime();
+        let mut pending_states = Vec::new();
         while let Some(s) = states.try_recv() {
             if let Ok(s) = s {
-                sync.on_state(&s.msg, now);
+                pending_states.push(s.msg);
             }
         }
+        let mut pending_mocap = Vec::new();
         while let Some(m) = mocap.try_recv() {
             if let Ok(m) = m {
-                sync.on_mocap(&m.msg, now);
+                pending_mocap.push(m.msg);
             }
+        }
+        if clock == hrc_control::Clock::State {
+            if let Some(s) = pending_states.last() {
+                last_state_utime = s.utime;
+            }
+            now = last_state_utime;
+        }
+        for s in &pending_states {
+            sync.on_state(s, if clock == hrc_control::Clock::State { s.utime } else { now });
+        }
+        for m in &pending_mocap {
+            sync.on_mocap(m, if clock == hrc_control::Clock::State { m.utime } else { now });
         }
         if let Some(Ok(r)) = req {
             let result = answer(predictor, &sync, &r.msg, now);

@@ -1,0 +1,447 @@
+//! The paper's comparative experiment on simulated time: one run of the job per
+//! participant and mode, through the whole architecture — signed Alexa requests over
+//! HTTP to the voice endpoint, the decision node, the twin's predictions and the live
+//! controller on the simulated robot over LCM — with every node on the plant's clock, so
+//! that a seed reproduces its run exactly and runs go faster than real time.
+//!
+//! The plant's thread conducts: after each physics step it waits for the controller's
+//! status of that step, feeds the decision node (which it owns) with what arrived, waits
+//! for the twin when a check is asked, performs the operator's scheduled actions (an HTTP
+//! request each, answered before the plant steps again) and moves the TurtleBot when the
+//! scenario says so. Modelling assumptions (stated in the report): speech takes
+//! `words / 2.5` s (150 words per minute) for the robot and the operator; the operator
+//! reacts after the robot has finished speaking; a check costs no simulated time.
+
+use std::net::SocketAddr;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, mpsc};
+use std::time::Duration;
+
+use hrc_bus::Lcm;
+use hrc_comms::intents::names;
+use hrc_comms::signer::LocalSigner;
+use hrc_comms::{BusGateway, EndpointConfig, EndpointStats};
+use hrc_control::{CellConfig, Clock, ControllerNode, HOME_Q_RAD, ur10e_model};
+use hrc_decision::{Machine, Mode, Phase};
+use hrc_msgs::{channels, hrc};
+use hrc_twin::job::JobScenario;
+use hrc_twin::predictor::{Predictor, SolverKind};
+use hrc_twin::sim_node::{Pace, SimNodeConfig, run_sim};
+use hrc_twin::{Plant, PlantConfig};
+
+use crate::cell::CellError;
+use crate::operator::Voice;
+use crate::{CheckSettings, DecisionNode};
+
+/// Words per second of speech (150 words per minute).
+pub const WORDS_PER_S: f64 = 2.5;
+
+/// What varies between participants, drawn from the seed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Participant {
+    /// The seed.
+    pub seed: u64,
+    /// Reaction time after the robot stopped speaking, s (0.6–1.6).
+    pub reaction_s: f64,
+    /// One-way: how long the operator waits at a silent, stopped robot before giving
+    /// the task up, s (4–10).
+    pub patience_s: f64,
+    /// Delay of the TurtleBot's placement after its trigger, s (0.5–3).
+    pub placement_delay_s: f64,
+    /// Offset of the TurtleBot from the scenario's position, m (±0.03 in x and y).
+    pub placement_offset_m: [f64; 2],
+    /// The plant's mismatch: latency 0–4 ms, mass ×0.95–1.05, damping ×0.8–1.2.
+    pub plant: PlantConfig,
+}
+
+fn xorshift(state: &mut u64) -> f64 {
+    *state ^= *state << 13;
+    *state ^= *state >> 7;
+    *state ^= *state << 17;
+    (*state >> 11) as f64 / (1u64 << 53) as f64
+}
+
+impl Participant {
+    /// The participant of `seed`.
+    pub fn from_seed(seed: u64) -> Participant {
+        let mut s = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+        for _ in 0..4 {
+            xorshift(&mut s);
+        }
+        let mut u = |lo: f64, hi: f64| lo + (hi - lo) * xorshift(&mut s);
+        Participant {
+            seed,
+            reaction_s: u(0.6, 1.6),
+            patience_s: u(4.0, 10.0),
+            placement_delay_s: u(0.5, 3.0),
+            placement_offset_m: [u(-0.03, 0.03), u(-0.03, 0.03)],
+            plant: PlantConfig {
+                latency_s: u(0.0, 0.004),
+                noise_q_rad: 0.0,
+                noise_qd_radps: 0.0,
+                mass_scale: u(0.95, 1.05),
+                damping_scale: u(0.8, 1.2),
+                seed,
+            },
+        }
+    }
+}
+
+/// What one run gave.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunOutcome {
+    /// Simulated time from the start of the job to its end (or the timeout), s.
+    pub job_s: f64,
+    /// The job reached its end.
+    pub ended: bool,
+    /// Duration of each task that completed, s.
+    pub task_times_s: Vec<Option<f64>>,
+    /// Relaxations accepted.
+    pub relaxations_accepted: u32,
+    /// Smallest arm–obstacle distance the controller saw, m.
+    pub min_clearance_m: f64,
+    /// Time the robot and the operator spent speaking, s.
+    pub dialog_s: f64,
+    /// The dialog, (simulated time s, who, words).
+    pub transcript: Vec<(f64, &'static str, String)>,
+}
+
+fn speech_s(text: &str) -> f64 {
+    text.split_whitespace().count() as f64 / WORDS_PER_S
+}
+
+/// Runs the job once for `p` in `mode` and returns what happened. `timeout_s` bounds the
+/// simulated time.
+pub fn run_once(
+    scenario: &JobScenario,
+    mode: Mode,
+    p: &Participant,
+    cfg: &CellConfig,
+    scene: &std::path::Path,
+    timeout_s: f64,
+) -> Result<RunOutcome, CellError> {
+    let e = |what: &'static str| move |x: &dyn std::fmt::Display| CellError(format!("{what}: {x}"));
+    let predictor =
+        Predictor::new(scene, cfg.clone(), ur10e_model().map_err(|x| e("robot model")(&x))?, 1, SolverKind::ActiveSet)
+            .map_err(|x| e("twin")(&x))?;
+    let job = scenario.job(&predictor).map_err(|x| e("job")(&x))?;
+    let mut plant = Plant::from_scene_file(scene, p.plant.clone(), HOME_Q_RAD).map_err(|x| e("plant")(&x))?;
+    for b in &scenario.bodies {
+        plant.set_mocap_pose(&b.name, b.position_m, b.quaternion_wxyz).map_err(|x| e("bodies")(&x))?;
+    }
+    // Simulated time zero, fixed so that runs do not depend on the wall clock.
+    const T0: i64 = 1_700_000_000_000_000;
+    let machine =
+        Machine::new(crate::settings(cfg, mode, plant.tcp_world()), job, T0).map_err(|x| e("decision")(&x))?;
+    let check = CheckSettings {
+        horizon_s: scenario.prediction.horizon_s,
+        max_alternatives: scenario.prediction.max_alternatives.min(i8::MAX as usize) as i8,
+    };
+    let mut decision = DecisionNode::new(machine, cfg.clone(), check);
+    let lcm = Lcm::new(Some("memq://")).map_err(|x| e("bus")(&x))?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let bus = |x: hrc_bus::BusError| CellError(format!("bus: {x}"));
+    // Subscriptions of the conductor, before anything is published.
+    let statuses = lcm.subscribe::<hrc::ControlStatus>(channels::CONTROL_STATUS, 1 << 12).map_err(bus)?;
+    let results = lcm.subscribe::<hrc::PredictionResult>(channels::PREDICTION_RESULT, 64).map_err(bus)?;
+    let requests = lcm.subscribe::<hrc::OperatorRequest>(channels::OPERATOR_REQUEST, 64).map_err(bus)?;
+
+    let controller = {
+        let (lcm, stop, cfg) = (lcm.clone(), stop.clone(), cfg.clone());
+        std::thread::spawn(move || -> Result<(), CellError> {
+            let model = ur10e_model().map_err(|x| CellError(x.to_string()))?;
+            let mut node = ControllerNode::new(cfg, model, Box::new(hrc_cbf::ActiveSetSolver::new(32, 256)))
+                .map_err(|x| CellError(x.to_string()))?;
+            hrc_control::run_clocked(&lcm, &mut node, &stop, Clock::State).map_err(|x| CellError(x.to_string()))?;
+            Ok(())
+        })
+    };
+    let twin = {
+        let (lcm, stop) = (lcm.clone(), stop.clone());
+        std::thread::spawn(move || -> Result<(), CellError> {
+            hrc_twin::twin_node::run_twin_clocked(&lcm, &predictor, &stop, Clock::State)
+                .map_err(|x| CellError(x.to_string()))?;
+            Ok(())
+        })
+    };
+    // The voice endpoint, verifying every request against the operator's signer.
+    let dir = std::env::temp_dir().join(format!("hrc-experiment-signer-{}-{}", std::process::id(), p.seed));
+    let signer = Arc::new(LocalSigner::generate(&dir, "amzn1.ask.skill.hrc-experiment").map_err(CellError)?);
+    let _ = std::fs::remove_dir_all(&dir);
+    let verifier = Arc::new(signer.verifier().map_err(CellError)?);
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .map_err(|x| e("runtime")(&x))?;
+    let gateway = Arc::new(BusGateway::new(&lcm).map_err(|x| e("gateway")(&x))?);
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").map_err(|x| e("endpoint")(&x))?;
+    listener.set_nonblocking(true).map_err(|x| e("endpoint")(&x))?;
+    let endpoint: SocketAddr = listener.local_addr().map_err(|x| e("endpoint")(&x))?;
+    let server = {
+        let stop = stop.clone();
+        let gateway = gateway.clone();
+        rt.spawn(async move {
+            let listener = tokio::net::TcpListener::from_std(listener)?;
+            let shutdown = async move {
+                while !stop.load(Ordering::Relaxed) {
+                    tokio::time::sleep(Duration::from_millis(5)).await;
+                }
+            };
+            hrc_comms::serve(
+                listener,
+                EndpointConfig::new(Some(verifier)),
+                gateway,
+                Arc::new(EndpointStats::default()),
+                shutdown,
+            )
+            .await
+        })
+    };
+
+    // The conductor's state.
+    let mut seq = 0i64;
+    let mut out_err: Option<CellError> = None;
+    let mut transcript: Vec<(f64, &'static str, String)> = Vec::new();
+    let mut dialog_s = 0.0;
+    // When the operator may speak next (the robot's speech ends, plus reaction).
+    let mut quiet_until = 0.0f64;
+    let mut next_action: Option<(f64, &'static str)> = Some((0.5, names::START_JOB));
+    // The phase entry (its start time) the operator last acted on.
+    let mut acted_entry: Option<f64> = None;
+    let mut phase_since = 0.0;
+    let mut last_phase = (Phase::Start, 0i64);
+    let mut task_started: Vec<Option<f64>> = vec![None; scenario.tasks.len()];
+    let mut task_times: Vec<Option<f64>> = vec![None; scenario.tasks.len()];
+    let mut job_started: Option<f64> = None;
+    let mut job_end: Option<f64> = None;
+    let mut placed = vec![false; scenario.placements.len()];
+    let mut triggered: Vec<Option<f64>> = vec![None; scenario.placements.len()];
+    let mut min_clearance = f64::INFINITY;
+    let sim_cfg = SimNodeConfig {
+        pace: Pace::Simulated { t0_utime: T0 },
+        mocap_hz: 120.0,
+        duration_s: Some(timeout_s),
+        command_timeout: Duration::from_secs(5),
+    };
+    let voice_signer = signer.clone();
+    let stop_sim = stop.clone();
+    let result = run_sim(&lcm, &mut plant, &sim_cfg, &stop_sim, |plant| {
+        if out_err.is_some() || job_end.is_some() {
+            stop.store(true, Ordering::Relaxed);
+            return;
+        }
+        seq += 1;
+        let t = plant.time_s();
+        let now = T0 + (t * 1e6).round() as i64;
+        let mut out = Vec::new();
+        // The controller's status for this step (it answered the state already).
+        loop {
+            match statuses.recv_timeout(Duration::from_secs(5)) {
+                Ok(Some(Ok(s))) => {
+                    if s.msg.qp_status == hrc::ControlStatus::QP_SOLVED {
+                        min_clearance = min_clearance.min(s.msg.min_clearance_m);
+                    }
+                    let done = s.msg.state_seq >= seq;
+                    out.extend(decision.on_status(&s.msg, now));
+                    if done {
+                        break;
+                    }
+                }
+                Ok(Some(Err(_))) => {}
+                _ => {
+                    out_err = Some(CellError("the controller stopped answering".into()));
+                    return;
+                }
+            }
+        }
+        out.extend(decision.on_tick(now));
+        // Publish, answering checks at once (a check costs no simulated time).
+        let mut said: Vec<hrc::RobotUtterance> = Vec::new();
+        while !out.is_empty() {
+            let batch = std::mem::take(&mut out);
+            if let Err(x) = crate::decision_node::publish(&lcm, &batch) {
+                out_err = Some(bus(x));
+                return;
+            }
+            for o in &batch {
+                match o {
+                    crate::Outgoing::Prediction(req) => loop {
+                        match results.recv_timeout(Duration::from_secs(30)) {
+                            Ok(Some(Ok(r))) if r.msg.request_id == req.request_id => {
+                                out.extend(decision.on_prediction(&r.msg, now));
+                                break;
+                            }
+                            Ok(Some(_)) => {}
+                            _ => {
+                                out_err = Some(CellError("the twin did not answer a check".into()));
+                                return;
+                            }
+                        }
+                    },
+                    crate::Outgoing::Utterance(u) => said.push(u.clone()),
+                    crate::Outgoing::Task(_) => {}
+                }
+            }
+        }
+        for u in &said {
+            let starts = quiet_until.max(t);
+            if u.reply_to == 0 {
+                transcript.push((starts, "robot", u.text.clone()));
+            }
+            let d = speech_s(&u.text);
+            dialog_s += d;
+            quiet_until = starts + d;
+        }
+        // Progress of the job.
+        let v = decision.machine().view();
+        if job_started.is_none() && v.phase != Phase::Start {
+            job_started = Some(t);
+        }
+        if let Some(k) = v.task_index
+            && task_started[k].is_none()
+        {
+            task_started[k] = Some(t);
+        }
+        for (k, d) in decision.machine().done().iter().enumerate() {
+            if *d && task_times[k].is_none() {
+                task_times[k] = task_started[k].map(|s| t - s);
+            }
+        }
+        if v.phase == Phase::JobEnd {
+            job_end = Some(t);
+        }
+        // The TurtleBot, placed when its task starts (plus the participant's delay).
+        for (k, pl) in scenario.placements.iter().enumerate() {
+            if triggered[k].is_none() && v.task_index.is_some_and(|i| i + 1 >= pl.when_task_starts) {
+                triggered[k] = Some(t + p.placement_delay_s);
+            }
+            if !placed[k] && triggered[k].is_some_and(|at| t >= at) {
+                placed[k] = true;
+                let pos = [
+                    pl.position_m[0] + p.placement_offset_m[0],
+                    pl.position_m[1] + p.placement_offset_m[1],
+                    pl.position_m[2],
+                ];
+                let _ = plant.set_mocap_pose(&pl.body, pos, [1.0, 0.0, 0.0, 0.0]);
+                transcript.push((
+                    t,
+                    "scene",
+                    format!("the operator puts the {} at ({:.2}, {:.2})", pl.body, pos[0], pos[1]),
+                ));
+            }
+        }
+        // The operator.
+        let key = (v.phase, v.pending_proposal_id);
+        if key != last_phase {
+            last_phase = key;
+            phase_since = t;
+        }
+        if next_action.is_none() && acted_entry != Some(phase_since) {
+            let ready = t >= quiet_until + p.reaction_s;
+            next_action = match v.phase {
+                Phase::Idle if ready => Some((t, names::CONTINUE)),
+                Phase::Propose if ready => Some((t, names::YES)),
+                Phase::Blocked if t >= phase_since + p.patience_s => Some((t, names::SKIP)),
+                _ => None,
+            };
+            if next_action.is_some() {
+                acted_entry = Some(phase_since);
+            }
+        }
+        if let Some((at, intent)) = next_action
+            && t >= at
+        {
+            next_action = None;
+            let words = match intent {
+                names::START_JOB => "start the job",
+                names::CONTINUE => "continue",
+                names::YES => "yes",
+                names::SKIP => "skip this task",
+                other => other,
+            };
+            transcript.push((t, "operator", words.to_owned()));
+            dialog_s += speech_s(words);
+            // The request reaches the endpoint when the operator has finished speaking;
+            // the plant waits for the whole exchange.
+            let (tx, rx) = mpsc::channel();
+            let signer = voice_signer.clone();
+            let intent_owned = intent.to_owned();
+            rt.spawn(async move {
+                let mut voice = Voice::new(endpoint, Some(signer));
+                let _ = tx.send(voice.say(Some((intent_owned.as_str(), &[]))).await);
+            });
+            let req = loop {
+                match requests.recv_timeout(Duration::from_secs(10)) {
+                    Ok(Some(Ok(r))) => break r.msg,
+                    Ok(Some(Err(_))) => {}
+                    _ => {
+                        out_err = Some(CellError("the voice endpoint did not pass the request on".into()));
+                        return;
+                    }
+                }
+            };
+            let now_spoken = now + (speech_s(words) * 1e6) as i64;
+            let mut out = decision.on_request(&req, now_spoken);
+            while !out.is_empty() {
+                let batch = std::mem::take(&mut out);
+                if let Err(x) = crate::decision_node::publish(&lcm, &batch) {
+                    out_err = Some(bus(x));
+                    return;
+                }
+                for o in &batch {
+                    match o {
+                        crate::Outgoing::Prediction(req) => loop {
+                            match results.recv_timeout(Duration::from_secs(30)) {
+                                Ok(Some(Ok(r))) if r.msg.request_id == req.request_id => {
+                                    out.extend(decision.on_prediction(&r.msg, now_spoken));
+                                    break;
+                                }
+                                Ok(Some(_)) => {}
+                                _ => {
+                                    out_err = Some(CellError("the twin did not answer a check".into()));
+                                    return;
+                                }
+                            }
+                        },
+                        crate::Outgoing::Utterance(u) => {
+                            let starts = (t + speech_s(words)).max(quiet_until);
+                            let d = speech_s(&u.text);
+                            dialog_s += d;
+                            quiet_until = starts + d;
+                            transcript.push((starts, "robot", u.text.clone()));
+                        }
+                        crate::Outgoing::Task(_) => {}
+                    }
+                }
+            }
+            match rx.recv_timeout(Duration::from_secs(10)) {
+                Ok(Ok((200, _, _))) => {}
+                Ok(Ok((status, text, _))) => {
+                    out_err = Some(CellError(format!("the endpoint answered {status}: {text}")))
+                }
+                Ok(Err(x)) => out_err = Some(CellError(x)),
+                Err(_) => out_err = Some(CellError("no HTTP answer from the endpoint".into())),
+            }
+        }
+    });
+    stop.store(true, Ordering::Relaxed);
+    let _ = controller.join();
+    let _ = twin.join();
+    let _ = rt.block_on(server);
+    result.map_err(|x| e("plant")(&x))?;
+    if let Some(x) = out_err {
+        return Err(x);
+    }
+    let start = job_started.unwrap_or(0.0);
+    let end = job_end.unwrap_or(timeout_s);
+    Ok(RunOutcome {
+        job_s: end - start,
+        ended: job_end.is_some(),
+        task_times_s: task_times,
+        relaxations_accepted: decision.machine().stats().relaxations_accepted,
+        min_clearance_m: min_clearance,
+        dialog_s,
+        transcript,
+    })
+}

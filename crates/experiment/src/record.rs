@@ -1,0 +1,131 @@
+//! One run of the job, the penalty of the paper, and the per-run CSV.
+
+/// The communication mode of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Mode {
+    /// The robot executes blindly; a blocked task fails without feedback.
+    OneWay,
+    /// The robot checks, explains and proposes.
+    Bidirectional,
+}
+
+impl Mode {
+    /// The name used in tables and files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::OneWay => "one-way",
+            Mode::Bidirectional => "bidirectional",
+        }
+    }
+}
+
+/// What one run of the job gave.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunRecord {
+    /// The participant's seed.
+    pub seed: u64,
+    /// The mode.
+    pub mode: Mode,
+    /// Measured job time, s (simulated).
+    pub measured_s: f64,
+    /// Tasks of the job.
+    pub tasks: u32,
+    /// Tasks completed.
+    pub tasks_completed: u32,
+    /// Duration of each task that completed, by task index, s (`None`: not completed).
+    pub task_times_s: Vec<Option<f64>>,
+    /// Penalty charged, s (`κ t_m` per failed task).
+    pub penalty_s: f64,
+    /// Relaxations the operator accepted.
+    pub relaxations_accepted: u32,
+    /// Smallest arm–obstacle distance, m.
+    pub min_clearance_m: f64,
+    /// Time spent in the spoken dialog (robot and operator speaking), s.
+    pub dialog_s: f64,
+}
+
+impl RunRecord {
+    /// The job time with the penalty, s (what the analysis compares).
+    pub fn job_time_s(&self) -> f64 {
+        self.measured_s + self.penalty_s
+    }
+}
+
+/// An error in the experiment's input, naming the problem.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ExperimentError(pub String);
+
+impl std::fmt::Display for ExperimentError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for ExperimentError {}
+
+/// Charges `P = κ t_m` for every task a run did not complete, `t_m` being the mean time
+/// of that task over the runs (of either mode) that completed it. Returns the t_m used
+/// per task (`None`: no run completed it, so no penalty can be computed for it).
+pub fn apply_penalties(runs: &mut [RunRecord], kappa: f64) -> Result<Vec<Option<f64>>, ExperimentError> {
+    if !(kappa.is_finite() && kappa >= 0.0) {
+        return Err(ExperimentError(format!("the penalty coefficient κ must be a number ≥ 0, got {kappa}")));
+    }
+    let tasks = runs.iter().map(|r| r.task_times_s.len()).max().unwrap_or(0);
+    let mut means = Vec::with_capacity(tasks);
+    for k in 0..tasks {
+        let done: Vec<f64> = runs.iter().filter_map(|r| r.task_times_s.get(k).copied().flatten()).collect();
+        means.push((!done.is_empty()).then(|| done.iter().sum::<f64>() / done.len() as f64));
+    }
+    for r in runs.iter_mut() {
+        r.penalty_s = 0.0;
+        for k in 0..r.tasks as usize {
+            if r.task_times_s.get(k).copied().flatten().is_none() {
+                let t_m = means.get(k).copied().flatten().ok_or_else(|| {
+                    ExperimentError(format!("task {} was completed by no run, so its mean time t_m is unknown", k + 1))
+                })?;
+                r.penalty_s += kappa * t_m;
+            }
+        }
+    }
+    Ok(means)
+}
+
+/// The per-run CSV (header row, one row per run).
+pub fn records_to_csv(runs: &[RunRecord]) -> String {
+    let mut s = String::from(
+        "seed,mode,job_time_s,measured_s,penalty_s,tasks,tasks_completed,relaxations_accepted,min_clearance_m,dialog_s\n",
+    );
+    for r in runs {
+        s.push_str(&format!(
+            "{},{},{:.3},{:.3},{:.3},{},{},{},{:.4},{:.3}\n",
+            r.seed,
+            r.mode.name(),
+            r.job_time_s(),
+            r.measured_s,
+            r.penalty_s,
+            r.tasks,
+            r.tasks_completed,
+            r.relaxations_accepted,
+            r.min_clearance_m,
+            r.dialog_s
+        ));
+    }
+    s
+}
+
+/// Table I: the two groups' job times and the single-factor ANOVA at `alpha`.
+pub fn table_one(runs: &[RunRecord], alpha: f64) -> Result<hrc_stats::Anova, ExperimentError> {
+    let mut groups = Vec::new();
+    for mode in [Mode::OneWay, Mode::Bidirectional] {
+        let times: Vec<f64> = runs.iter().filter(|r| r.mode == mode).map(RunRecord::job_time_s).collect();
+        if times.len() < 2 {
+            return Err(ExperimentError(format!(
+                "the {} group has {} run(s); the analysis needs at least 2 per group",
+                mode.name(),
+                times.len()
+            )));
+        }
+        groups.push(hrc_stats::GroupSummary::from_samples(mode.name(), &times).map_err(|e| ExperimentError(e.0))?);
+    }
+    hrc_stats::anova(&groups, alpha).map_err(|e| ExperimentError(e.0))
+}
