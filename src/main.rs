@@ -3,6 +3,7 @@
 
 mod anova;
 mod buscheck;
+mod experiment;
 mod fidelity;
 mod logs;
 mod nodes;
@@ -40,6 +41,9 @@ enum Command {
     /// Single-factor ANOVA (the paper's Table I) from a CSV of samples or from group
     /// summaries: F, p-value and F critical.
     Anova(anova::AnovaArgs),
+    /// The paper's comparative experiment in the twin: the job per participant in both
+    /// modes on simulated time, the one-way penalty, Table I, per-run CSV, Fig. 4 chart.
+    Experiment(experiment::ExperimentArgs),
     /// Say one thing to the robot (the text channel) and print its reply.
     Say(talk::SayArgs),
     /// Talk to the robot interactively (the text channel, with history); prints what
@@ -78,6 +82,7 @@ fn main() {
     let result = match cli.command {
         Command::Up(args) => up::run(cli.lcm_url.as_deref(), &args),
         Command::Anova(args) => anova::run(&args),
+        Command::Experiment(args) => experiment::run(&args),
         Command::Say(args) => talk::say(cli.lcm_url.as_deref(), &args),
         Command::Shell(args) => talk::shell(cli.lcm_url.as_deref(), &args),
         Command::Spy(args) => spy::run(cli.lcm_url.as_deref(), &args),
