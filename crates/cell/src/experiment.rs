@@ -106,6 +106,39 @@ pub struct RunOutcome {
     pub transcript: Vec<(f64, &'static str, String)>,
 }
 
+/// Publishes what the decision node produced; a check is answered by the twin at once
+/// (the plant waits) and what follows from it is published too. Returns what was said.
+fn flush(
+    lcm: &Lcm,
+    decision: &mut DecisionNode,
+    results: &hrc_bus::Subscription<hrc::PredictionResult>,
+    mut out: Vec<crate::Outgoing>,
+    now: i64,
+) -> Result<Vec<hrc::RobotUtterance>, CellError> {
+    let mut said = Vec::new();
+    while !out.is_empty() {
+        let batch = std::mem::take(&mut out);
+        crate::decision_node::publish(lcm, &batch).map_err(|x| CellError(format!("bus: {x}")))?;
+        for o in batch {
+            match o {
+                crate::Outgoing::Prediction(req) => loop {
+                    match results.recv_timeout(Duration::from_secs(30)) {
+                        Ok(Some(Ok(r))) if r.msg.request_id == req.request_id => {
+                            out.extend(decision.on_prediction(&r.msg, now));
+                            break;
+                        }
+                        Ok(Some(_)) => {}
+                        _ => return Err(CellError("the twin did not answer a check".into())),
+                    }
+                },
+                crate::Outgoing::Utterance(u) => said.push(u),
+                crate::Outgoing::Task(_) => {}
+            }
+        }
+    }
+    Ok(said)
+}
+
 fn speech_s(text: &str) -> f64 {
     text.split_whitespace().count() as f64 / WORDS_PER_S
 }
@@ -257,33 +290,13 @@ pub fn run_once(
         }
         out.extend(decision.on_tick(now));
         // Publish, answering checks at once (a check costs no simulated time).
-        let mut said: Vec<hrc::RobotUtterance> = Vec::new();
-        while !out.is_empty() {
-            let batch = std::mem::take(&mut out);
-            if let Err(x) = crate::decision_node::publish(&lcm, &batch) {
-                out_err = Some(bus(x));
+        let said = match flush(&lcm, &mut decision, &results, out, now) {
+            Ok(said) => said,
+            Err(x) => {
+                out_err = Some(x);
                 return;
             }
-            for o in &batch {
-                match o {
-                    crate::Outgoing::Prediction(req) => loop {
-                        match results.recv_timeout(Duration::from_secs(30)) {
-                            Ok(Some(Ok(r))) if r.msg.request_id == req.request_id => {
-                                out.extend(decision.on_prediction(&r.msg, now));
-                                break;
-                            }
-                            Ok(Some(_)) => {}
-                            _ => {
-                                out_err = Some(CellError("the twin did not answer a check".into()));
-                                return;
-                            }
-                        }
-                    },
-                    crate::Outgoing::Utterance(u) => said.push(u.clone()),
-                    crate::Outgoing::Task(_) => {}
-                }
-            }
-        }
+        };
         for u in &said {
             let starts = quiet_until.max(t);
             if u.reply_to == 0 {
@@ -382,37 +395,20 @@ pub fn run_once(
                 }
             };
             let now_spoken = now + (speech_s(words) * 1e6) as i64;
-            let mut out = decision.on_request(&req, now_spoken);
-            while !out.is_empty() {
-                let batch = std::mem::take(&mut out);
-                if let Err(x) = crate::decision_node::publish(&lcm, &batch) {
-                    out_err = Some(bus(x));
-                    return;
-                }
-                for o in &batch {
-                    match o {
-                        crate::Outgoing::Prediction(req) => loop {
-                            match results.recv_timeout(Duration::from_secs(30)) {
-                                Ok(Some(Ok(r))) if r.msg.request_id == req.request_id => {
-                                    out.extend(decision.on_prediction(&r.msg, now_spoken));
-                                    break;
-                                }
-                                Ok(Some(_)) => {}
-                                _ => {
-                                    out_err = Some(CellError("the twin did not answer a check".into()));
-                                    return;
-                                }
-                            }
-                        },
-                        crate::Outgoing::Utterance(u) => {
-                            let starts = (t + speech_s(words)).max(quiet_until);
-                            let d = speech_s(&u.text);
-                            dialog_s += d;
-                            quiet_until = starts + d;
-                            transcript.push((starts, "robot", u.text.clone()));
-                        }
-                        crate::Outgoing::Task(_) => {}
+            let out = decision.on_request(&req, now_spoken);
+            match flush(&lcm, &mut decision, &results, out, now_spoken) {
+                Ok(said) => {
+                    for u in said {
+                        let starts = (t + speech_s(words)).max(quiet_until);
+                        let d = speech_s(&u.text);
+                        dialog_s += d;
+                        quiet_until = starts + d;
+                        transcript.push((starts, "robot", u.text));
                     }
+                }
+                Err(x) => {
+                    out_err = Some(x);
+                    return;
                 }
             }
             match rx.recv_timeout(Duration::from_secs(10)) {
