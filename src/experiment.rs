@@ -10,12 +10,9 @@ use hrc_cell::experiment::{Participant, RunOutcome, WORDS_PER_S, run_once};
 use hrc_decision::Mode;
 use hrc_experiment::chart::Chart;
 use hrc_experiment::record::table_one;
-use hrc_experiment::{RunRecord, apply_penalties, records_to_csv};
-use hrc_twin::job::JobScenario;
+use hrc_experiment::{RunRecord, apply_penalties, mode_name, records_to_csv};
 
-use crate::nodes::{default_scene, load_config};
-
-const DEFAULT_JOB: &str = include_str!("../scenarios/paper_job.toml");
+use crate::nodes::{default_scene, load_config, load_job_scenario};
 
 #[derive(Debug, clap::Args)]
 pub struct ExperimentArgs {
@@ -48,7 +45,7 @@ pub struct ExperimentArgs {
 fn record(seed: u64, mode: Mode, o: &RunOutcome) -> RunRecord {
     RunRecord {
         seed,
-        mode: if mode == Mode::OneWay { hrc_experiment::Mode::OneWay } else { hrc_experiment::Mode::Bidirectional },
+        mode,
         measured_s: o.job_s,
         tasks: o.task_times_s.len() as u32,
         tasks_completed: o.task_times_s.iter().filter(|t| t.is_some()).count() as u32,
@@ -70,13 +67,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     if !(args.timeout.is_finite() && args.timeout > 0.0) {
         bail!("--timeout must be a positive number of seconds");
     }
-    let (text, origin) = match &args.scenario {
-        Some(p) => {
-            (std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?, p.display().to_string())
-        }
-        None => (DEFAULT_JOB.to_owned(), "scenarios/paper_job.toml (embedded)".to_owned()),
-    };
-    let scenario = JobScenario::from_toml(&text, &origin)?;
+    let scenario = load_job_scenario(args.scenario.as_ref())?;
     let cfg = load_config(None)?;
     let scene = default_scene();
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
@@ -92,7 +83,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             eprint!(
                 "\r[{bar}] {done}/{total}  participant {} {:13} {:6.1} s elapsed ",
                 i + 1,
-                if mode == Mode::OneWay { "one-way" } else { "bidirectional" },
+                mode_name(mode),
                 started.elapsed().as_secs_f64()
             );
             let o = run_once(&scenario, mode, &p, &cfg, &scene, args.timeout)
@@ -105,16 +96,15 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     let table = table_one(&runs, args.alpha)?;
     let csv = records_to_csv(&runs);
     std::fs::write(args.out.join("runs.csv"), &csv)?;
-    let by =
-        |m: hrc_experiment::Mode| runs.iter().filter(|r| r.mode == m).map(RunRecord::job_time_s).collect::<Vec<_>>();
+    let by = |m: Mode| runs.iter().filter(|r| r.mode == m).map(RunRecord::job_time_s).collect::<Vec<_>>();
     let chart = Chart {
         title: format!(
             "job time per participant (seeds {}..{})",
             args.seed,
             args.seed + u64::from(args.participants) - 1
         ),
-        one_way_s: by(hrc_experiment::Mode::OneWay),
-        bidirectional_s: by(hrc_experiment::Mode::Bidirectional),
+        one_way_s: by(Mode::OneWay),
+        bidirectional_s: by(Mode::Bidirectional),
     };
     std::fs::write(args.out.join("fig4.svg"), chart.svg())?;
     std::fs::write(args.out.join("fig4.png"), chart.png())?;
@@ -125,7 +115,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             "mean_task_time_s": t_m,
             "anova": crate::anova::json(&table),
             "runs": runs.iter().map(|r| serde_json::json!({
-                "seed": r.seed, "mode": r.mode.name(), "job_time_s": r.job_time_s(), "measured_s": r.measured_s,
+                "seed": r.seed, "mode": mode_name(r.mode), "job_time_s": r.job_time_s(), "measured_s": r.measured_s,
                 "penalty_s": r.penalty_s, "tasks": r.tasks, "tasks_completed": r.tasks_completed,
                 "relaxations_accepted": r.relaxations_accepted, "min_clearance_m": r.min_clearance_m, "dialog_s": r.dialog_s,
             })).collect::<Vec<_>>(),

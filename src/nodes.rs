@@ -107,6 +107,21 @@ pub enum PaceArg {
     Lockstep,
 }
 
+/// The job `hrc up` and `hrc experiment` run when no `--scenario` is given.
+const DEFAULT_JOB: &str = include_str!("../scenarios/paper_job.toml");
+
+/// The job scenario in `path`, or the embedded paper job.
+pub fn load_job_scenario(path: Option<&PathBuf>) -> anyhow::Result<hrc_twin::job::JobScenario> {
+    use anyhow::Context;
+    let (text, origin) = match path {
+        Some(p) => {
+            (std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?, p.display().to_string())
+        }
+        None => (DEFAULT_JOB.to_owned(), "scenarios/paper_job.toml (embedded)".to_owned()),
+    };
+    Ok(hrc_twin::job::JobScenario::from_toml(&text, &origin)?)
+}
+
 /// The scene shipped in this source tree.
 pub fn default_scene() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/mjcf/scene.xml")

@@ -17,13 +17,10 @@ use hrc_cell::operator::{OperatorScript, Transcript};
 use hrc_comms::signer::LocalSigner;
 use hrc_comms::sinks::{ConsoleSink, EspeakSink, HomeAssistantSink, SpeechSink};
 use hrc_decision::Mode;
-use hrc_twin::job::{JobScenario, ScenarioMode};
+use hrc_twin::job::ScenarioMode;
 use hrc_twin::sim_node::Pace;
 
-use crate::nodes::{PaceArg, default_scene, load_config};
-
-/// The job `hrc up` runs when no `--scenario` is given.
-const DEFAULT_JOB: &str = include_str!("../scenarios/paper_job.toml");
+use crate::nodes::{PaceArg, default_scene, load_config, load_job_scenario};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ModeArg {
@@ -177,17 +174,11 @@ pub fn run(lcm_url: Option<&str>, args: &UpArgs) -> anyhow::Result<()> {
     if !(args.reaction.is_finite() && args.reaction >= 0.0) {
         bail!("--reaction must be a non-negative number of seconds");
     }
-    let (text, origin) = match &args.scenario {
-        Some(p) => {
-            (std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?, p.display().to_string())
-        }
-        None => (DEFAULT_JOB.to_owned(), "scenarios/paper_job.toml (embedded)".to_owned()),
-    };
-    let scenario = JobScenario::from_toml(&text, &origin)?;
+    let scenario = load_job_scenario(args.scenario.as_ref())?;
     let mode = match args.mode {
         Some(ModeArg::OneWay) => Mode::OneWay,
         Some(ModeArg::Bidirectional) => Mode::Bidirectional,
-        None => match scenario.mode().map_err(|e| anyhow::anyhow!("{origin}: {e}"))? {
+        None => match scenario.mode().map_err(|e| anyhow::anyhow!("{}: {e}", scenario.name))? {
             ScenarioMode::OneWay => Mode::OneWay,
             ScenarioMode::Bidirectional => Mode::Bidirectional,
         },

@@ -129,8 +129,47 @@ impl std::fmt::Display for CellError {
 
 impl std::error::Error for CellError {}
 
-fn err(what: &str) -> impl Fn(&dyn std::fmt::Display) -> CellError + '_ {
+pub(crate) fn err(what: &str) -> impl Fn(&dyn std::fmt::Display) -> CellError + '_ {
     move |e| CellError(format!("{what}: {e}"))
+}
+
+/// The parts of a cell that hold state: the twin's predictor, the plant with the
+/// scenario's bodies in place, and the decision node with the scenario's job.
+pub struct Assembled {
+    /// The twin.
+    pub predictor: Predictor,
+    /// The simulated robot.
+    pub plant: Plant,
+    /// The decision layer.
+    pub decision: DecisionNode,
+}
+
+/// Builds the stateful parts of a cell for `scenario` in `mode`; the decision layer's ids
+/// start above `id_base`.
+pub fn assemble(
+    scenario: &JobScenario,
+    mode: Mode,
+    cfg: &CellConfig,
+    scene: &std::path::Path,
+    plant_cfg: PlantConfig,
+    twin_threads: usize,
+    id_base: i64,
+) -> Result<Assembled, CellError> {
+    let model = ur10e_model().map_err(|e| err("robot model")(&e))?;
+    let predictor = Predictor::new(scene, cfg.clone(), model, twin_threads.max(1), SolverKind::ActiveSet)
+        .map_err(|e| err("twin")(&e))?;
+    let job = scenario.job(&predictor).map_err(|e| err("job")(&e))?;
+    let mut plant = Plant::from_scene_file(scene, plant_cfg, HOME_Q_RAD).map_err(|e| err("plant")(&e))?;
+    for b in &scenario.bodies {
+        plant.set_mocap_pose(&b.name, b.position_m, b.quaternion_wxyz).map_err(|e| err("scenario bodies")(&e))?;
+    }
+    let machine = Machine::new(crate::settings(cfg, mode, plant.tcp_world()), job, id_base)
+        .map_err(|e| err("decision layer")(&e))?;
+    let check = CheckSettings {
+        horizon_s: scenario.prediction.horizon_s,
+        max_alternatives: scenario.prediction.max_alternatives.min(i8::MAX as usize) as i8,
+    };
+    Ok(Assembled { predictor, plant, decision: DecisionNode::new(machine, cfg.clone(), check) })
 }
 
 /// Runs the cell on `lcm` until `stop` is set (or the scripted operator is done). The
@@ -155,26 +194,8 @@ pub fn run_cell(
         scripted,
         ready,
     } = opts;
-    let predictor = Predictor::new(
-        &scene,
-        cfg.clone(),
-        ur10e_model().map_err(|e| err("robot model")(&e))?,
-        twin_threads.max(1),
-        SolverKind::ActiveSet,
-    )
-    .map_err(|e| err("twin")(&e))?;
-    let job = scenario.job(&predictor).map_err(|e| err("job")(&e))?;
-    let mut plant = Plant::from_scene_file(&scene, plant_cfg, HOME_Q_RAD).map_err(|e| err("plant")(&e))?;
-    for b in &scenario.bodies {
-        plant.set_mocap_pose(&b.name, b.position_m, b.quaternion_wxyz).map_err(|e| err("scenario bodies")(&e))?;
-    }
-    let machine = Machine::new(crate::settings(&cfg, mode, plant.tcp_world()), job, now_utime())
-        .map_err(|e| err("decision layer")(&e))?;
-    let check = CheckSettings {
-        horizon_s: scenario.prediction.horizon_s,
-        max_alternatives: scenario.prediction.max_alternatives.min(i8::MAX as usize) as i8,
-    };
-    let mut decision = DecisionNode::new(machine, cfg.clone(), check);
+    let Assembled { predictor, mut plant, mut decision } =
+        assemble(&scenario, mode, &cfg, &scene, plant_cfg, twin_threads, now_utime())?;
     listener.set_nonblocking(true).map_err(|e| err("endpoint socket")(&e))?;
     let endpoint = listener.local_addr().map_err(|e| err("endpoint socket")(&e))?;
 

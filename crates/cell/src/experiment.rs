@@ -21,17 +21,16 @@ use hrc_bus::Lcm;
 use hrc_comms::intents::names;
 use hrc_comms::signer::LocalSigner;
 use hrc_comms::{BusGateway, EndpointConfig, EndpointStats};
-use hrc_control::{CellConfig, Clock, ControllerNode, HOME_Q_RAD, ur10e_model};
-use hrc_decision::{Machine, Mode, Phase};
+use hrc_control::{CellConfig, Clock, ControllerNode, ur10e_model};
+use hrc_decision::{Mode, Phase};
 use hrc_msgs::{channels, hrc};
+use hrc_twin::PlantConfig;
 use hrc_twin::job::JobScenario;
-use hrc_twin::predictor::{Predictor, SolverKind};
 use hrc_twin::sim_node::{Pace, SimNodeConfig, run_sim};
-use hrc_twin::{Plant, PlantConfig};
 
-use crate::cell::CellError;
+use crate::DecisionNode;
+use crate::cell::{Assembled, CellError, assemble};
 use crate::operator::Voice;
-use crate::{CheckSettings, DecisionNode};
 
 /// Words per second of speech (150 words per minute).
 pub const WORDS_PER_S: f64 = 2.5;
@@ -139,6 +138,26 @@ fn flush(
     Ok(said)
 }
 
+/// The spoken side of a run: the transcript, the time spent speaking, and when the
+/// robot has finished speaking.
+#[derive(Default)]
+struct Speech {
+    transcript: Vec<(f64, &'static str, String)>,
+    dialog_s: f64,
+    quiet_until: f64,
+}
+
+/// The robot says `u`, starting at `from` or when it has finished what it said before.
+fn hear(s: &mut Speech, from: f64, u: hrc::RobotUtterance, log: bool) {
+    let starts = s.quiet_until.max(from);
+    let d = speech_s(&u.text);
+    s.dialog_s += d;
+    s.quiet_until = starts + d;
+    if log {
+        s.transcript.push((starts, "robot", u.text));
+    }
+}
+
 fn speech_s(text: &str) -> f64 {
     text.split_whitespace().count() as f64 / WORDS_PER_S
 }
@@ -154,23 +173,10 @@ pub fn run_once(
     timeout_s: f64,
 ) -> Result<RunOutcome, CellError> {
     let e = |what: &'static str| move |x: &dyn std::fmt::Display| CellError(format!("{what}: {x}"));
-    let predictor =
-        Predictor::new(scene, cfg.clone(), ur10e_model().map_err(|x| e("robot model")(&x))?, 1, SolverKind::ActiveSet)
-            .map_err(|x| e("twin")(&x))?;
-    let job = scenario.job(&predictor).map_err(|x| e("job")(&x))?;
-    let mut plant = Plant::from_scene_file(scene, p.plant.clone(), HOME_Q_RAD).map_err(|x| e("plant")(&x))?;
-    for b in &scenario.bodies {
-        plant.set_mocap_pose(&b.name, b.position_m, b.quaternion_wxyz).map_err(|x| e("bodies")(&x))?;
-    }
     // Simulated time zero, fixed so that runs do not depend on the wall clock.
     const T0: i64 = 1_700_000_000_000_000;
-    let machine =
-        Machine::new(crate::settings(cfg, mode, plant.tcp_world()), job, T0).map_err(|x| e("decision")(&x))?;
-    let check = CheckSettings {
-        horizon_s: scenario.prediction.horizon_s,
-        max_alternatives: scenario.prediction.max_alternatives.min(i8::MAX as usize) as i8,
-    };
-    let mut decision = DecisionNode::new(machine, cfg.clone(), check);
+    let Assembled { predictor, mut plant, mut decision } =
+        assemble(scenario, mode, cfg, scene, p.plant.clone(), 1, T0)?;
     let lcm = Lcm::new(Some("memq://")).map_err(|x| e("bus")(&x))?;
     let stop = Arc::new(AtomicBool::new(false));
     let bus = |x: hrc_bus::BusError| CellError(format!("bus: {x}"));
@@ -235,10 +241,7 @@ pub fn run_once(
     // The conductor's state.
     let mut seq = 0i64;
     let mut out_err: Option<CellError> = None;
-    let mut transcript: Vec<(f64, &'static str, String)> = Vec::new();
-    let mut dialog_s = 0.0;
-    // When the operator may speak next (the robot's speech ends, plus reaction).
-    let mut quiet_until = 0.0f64;
+    let mut speech = Speech::default();
     let mut next_action: Option<(f64, &'static str)> = Some((0.5, names::START_JOB));
     // The phase entry (its start time) the operator last acted on.
     let mut acted_entry: Option<f64> = None;
@@ -297,14 +300,9 @@ pub fn run_once(
                 return;
             }
         };
-        for u in &said {
-            let starts = quiet_until.max(t);
-            if u.reply_to == 0 {
-                transcript.push((starts, "robot", u.text.clone()));
-            }
-            let d = speech_s(&u.text);
-            dialog_s += d;
-            quiet_until = starts + d;
+        for u in said {
+            let robot_initiated = u.reply_to == 0;
+            hear(&mut speech, t, u, robot_initiated);
         }
         // Progress of the job.
         let v = decision.machine().view();
@@ -337,7 +335,7 @@ pub fn run_once(
                     pl.position_m[2],
                 ];
                 let _ = plant.set_mocap_pose(&pl.body, pos, [1.0, 0.0, 0.0, 0.0]);
-                transcript.push((
+                speech.transcript.push((
                     t,
                     "scene",
                     format!("the operator puts the {} at ({:.2}, {:.2})", pl.body, pos[0], pos[1]),
@@ -351,7 +349,7 @@ pub fn run_once(
             phase_since = t;
         }
         if next_action.is_none() && acted_entry != Some(phase_since) {
-            let ready = t >= quiet_until + p.reaction_s;
+            let ready = t >= speech.quiet_until + p.reaction_s;
             next_action = match v.phase {
                 Phase::Idle if ready => Some((t, names::CONTINUE)),
                 Phase::Propose if ready => Some((t, names::YES)),
@@ -366,15 +364,10 @@ pub fn run_once(
             && t >= at
         {
             next_action = None;
-            let words = match intent {
-                names::START_JOB => "start the job",
-                names::CONTINUE => "continue",
-                names::YES => "yes",
-                names::SKIP => "skip this task",
-                other => other,
-            };
-            transcript.push((t, "operator", words.to_owned()));
-            dialog_s += speech_s(words);
+            let words = crate::operator::spoken(intent, &[]);
+            let words = words.as_str();
+            speech.transcript.push((t, "operator", words.to_owned()));
+            speech.dialog_s += speech_s(words);
             // The request reaches the endpoint when the operator has finished speaking;
             // the plant waits for the whole exchange.
             let (tx, rx) = mpsc::channel();
@@ -399,11 +392,7 @@ pub fn run_once(
             match flush(&lcm, &mut decision, &results, out, now_spoken) {
                 Ok(said) => {
                     for u in said {
-                        let starts = (t + speech_s(words)).max(quiet_until);
-                        let d = speech_s(&u.text);
-                        dialog_s += d;
-                        quiet_until = starts + d;
-                        transcript.push((starts, "robot", u.text));
+                        hear(&mut speech, t + speech_s(words), u, true);
                     }
                 }
                 Err(x) => {
@@ -437,7 +426,7 @@ pub fn run_once(
         task_times_s: task_times,
         relaxations_accepted: decision.machine().stats().relaxations_accepted,
         min_clearance_m: min_clearance,
-        dialog_s,
-        transcript,
+        dialog_s: speech.dialog_s,
+        transcript: speech.transcript,
     })
 }

@@ -147,7 +147,8 @@ impl Voice {
     }
 }
 
-fn spoken(intent: &str, slots: &[(&str, &str)]) -> String {
+/// What the operator says for an intent (for transcripts and speech durations).
+pub fn spoken(intent: &str, slots: &[(&str, &str)]) -> String {
     match intent {
         names::START_JOB => "start the job".into(),
         names::CONTINUE => "continue".into(),

@@ -8,4 +8,4 @@ mod font;
 mod png;
 pub mod record;
 
-pub use record::{Mode, RunRecord, apply_penalties, records_to_csv};
+pub use record::{Mode, RunRecord, apply_penalties, mode_name, records_to_csv};

@@ -1,21 +1,12 @@
 //! One run of the job, the penalty of the paper, and the per-run CSV.
 
-/// The communication mode of a run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Mode {
-    /// The robot executes blindly; a blocked task fails without feedback.
-    OneWay,
-    /// The robot checks, explains and proposes.
-    Bidirectional,
-}
+pub use hrc_decision::Mode;
 
-impl Mode {
-    /// The name used in tables and files.
-    pub fn name(self) -> &'static str {
-        match self {
-            Mode::OneWay => "one-way",
-            Mode::Bidirectional => "bidirectional",
-        }
+/// The name of a mode in tables and files.
+pub fn mode_name(mode: Mode) -> &'static str {
+    match mode {
+        Mode::OneWay => "one-way",
+        Mode::Bidirectional => "bidirectional",
     }
 }
 
@@ -99,7 +90,7 @@ pub fn records_to_csv(runs: &[RunRecord]) -> String {
         s.push_str(&format!(
             "{},{},{:.3},{:.3},{:.3},{},{},{},{:.4},{:.3}\n",
             r.seed,
-            r.mode.name(),
+            mode_name(r.mode),
             r.job_time_s(),
             r.measured_s,
             r.penalty_s,
@@ -121,11 +112,11 @@ pub fn table_one(runs: &[RunRecord], alpha: f64) -> Result<hrc_stats::Anova, Exp
         if times.len() < 2 {
             return Err(ExperimentError(format!(
                 "the {} group has {} run(s); the analysis needs at least 2 per group",
-                mode.name(),
+                mode_name(mode),
                 times.len()
             )));
         }
-        groups.push(hrc_stats::GroupSummary::from_samples(mode.name(), &times).map_err(|e| ExperimentError(e.0))?);
+        groups.push(hrc_stats::GroupSummary::from_samples(mode_name(mode), &times).map_err(|e| ExperimentError(e.0))?);
     }
     hrc_stats::anova(&groups, alpha).map_err(|e| ExperimentError(e.0))
 }

@@ -281,18 +281,21 @@ pub fn run_twin_clocked(
     let mut sync = TwinSync::new(predictor.config());
     let mut stats = TwinStats::default();
     let mut last_state_utime = 0i64;
+    // Reused between wake-ups.
+    let mut pending_states: Vec<hrc::Ur10eState> = Vec::new();
+    let mut pending_mocap: Vec<hrc::MocapFrame> = Vec::new();
     while !stop.load(Ordering::Relaxed) {
         let req = requests.recv_timeout(Duration::from_millis(20)).map_err(bus)?;
         // Both queues in bus order by time stamp, so that simulated time advances as the
         // messages were published.
         let mut now = now_utime();
-        let mut pending_states = Vec::new();
+        pending_states.clear();
         while let Some(s) = states.try_recv() {
             if let Ok(s) = s {
                 pending_states.push(s.msg);
             }
         }
-        let mut pending_mocap = Vec::new();
+        pending_mocap.clear();
         while let Some(m) = mocap.try_recv() {
             if let Ok(m) = m {
                 pending_mocap.push(m.msg);
