@@ -34,7 +34,7 @@ pub struct ExperimentArgs {
     /// Give a run up after this much simulated time, s.
     #[arg(long, default_value_t = 300.0, allow_hyphen_values = true)]
     timeout: f64,
-    /// Write runs.csv, fig4.svg and fig4.png here.
+    /// Write runs.csv, fig4.svg, fig4.png and dialogs/ (one transcript per run) here.
     #[arg(long, value_name = "DIR", default_value = "experiment-out")]
     out: PathBuf,
     /// Print the results as JSON instead of the report.
@@ -71,6 +71,8 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     let cfg = load_config(None)?;
     let scene = default_scene();
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let dialogs = args.out.join("dialogs");
+    std::fs::create_dir_all(&dialogs).with_context(|| format!("creating {}", dialogs.display()))?;
     let started = Instant::now();
     let total = args.participants as usize * 2;
     let mut runs = Vec::with_capacity(total);
@@ -89,6 +91,12 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             let o = run_once(&scenario, mode, &p, &cfg, &scene, args.timeout)
                 .with_context(|| format!("participant {} (seed {seed})", i + 1))?;
             runs.push(record(seed, mode, &o));
+            let mut text = String::new();
+            for (t, who, words) in &o.transcript {
+                text.push_str(&format!("{t:8.2}  {who:8}  {words}\n"));
+            }
+            let name = format!("dialog-{seed}-{}.txt", mode_name(mode));
+            std::fs::write(dialogs.join(&name), text).with_context(|| format!("writing {name}"))?;
         }
     }
     eprintln!("\r[{}] {total}/{total}  done in {:.1} s{:30}", "#".repeat(30), started.elapsed().as_secs_f64(), "");
@@ -150,11 +158,11 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     println!("paper (12 participants): one-way mean 114.9 s, bidirectional 95.75 s, F = 15.073, p = 0.00080");
     println!(
         "\nModel: times are simulated; speech takes words / {WORDS_PER_S} s (robot and operator); the operator reacts \
-         0.6-1.6 s after the robot stops speaking, gives a silent stopped robot up after 4-10 s (\"skip this task\") and \
-         accepts every proposal; the TurtleBot is put 0.5-3 s after part 2 starts, within 3 cm of the scenario's place; \
-         the plant has 0-4 ms latency, mass x0.95-1.05 and damping x0.8-1.2 against the twin; a check costs no simulated \
+         0.6-1.6 s after the robot stops speaking, gives a silent stopped robot up after 4-10 s (\"skip this task\") and a task the robot \
+         refused after 1-3 continues, and accepts every proposal; the TurtleBot is put 0.5-3 s after part 2 starts, within 3 cm of the scenario's place; \
+         the plant has 0-4 ms latency, mass x0.95-1.05 and damping x0.8-1.2 against the twin, and its joint servo holds a commanded velocity under load (integral action); a check costs no simulated \
          time. Every value comes from the runs just made; a seed reproduces its run exactly."
     );
-    println!("files: {} (runs.csv, fig4.svg, fig4.png)", args.out.display());
+    println!("files: {} (runs.csv, fig4.svg, fig4.png, dialogs/)", args.out.display());
     Ok(())
 }

@@ -79,6 +79,7 @@ pub fn run(args: &FidelityArgs) -> anyhow::Result<()> {
             mass_scale: rng.range(0.9, 1.1),
             damping_scale: rng.range(0.7, 1.3),
             seed: args.seed.wrapping_add(k as u64),
+            period_s: cfg.cbf.dt_s,
         };
         let bodies = vec![
             BodyState {

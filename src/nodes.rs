@@ -142,6 +142,7 @@ pub fn run_sim_node(lcm_url: Option<&str>, args: &SimArgs) -> anyhow::Result<()>
         mass_scale: args.mass_scale,
         damping_scale: args.damping_scale,
         seed: args.seed,
+        period_s: hrc_twin::plant::UR_PERIOD_S,
     };
     let mut plant = Plant::from_scene_file(&scene, cfg, HOME_Q_RAD)?;
     let lcm = Lcm::new(lcm_url)?;

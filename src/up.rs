@@ -216,6 +216,7 @@ pub fn run(lcm_url: Option<&str>, args: &UpArgs) -> anyhow::Result<()> {
             reaction_s: args.reaction,
             accept: !args.reject,
             patience_s: 5.0,
+            refusals_before_skip: 2,
             timeout_s: args.timeout,
         };
         (script, verification.signer.clone())

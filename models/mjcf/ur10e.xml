@@ -6,10 +6,14 @@
      Every arm body has gravcomp="1": the UR controller compensates gravity itself, so
      a velocity command is tracked without droop (the plant scales the compensation to
      model a mass mismatch).
+     The physics step is 1 ms, half the 2 ms control period (the plant and the twin take
+     two steps per command): at 2 ms the coupled velocity servos ring when every joint
+     accelerates at once (a 0.08 rad/s step overshot to 0.58 rad/s at wrist 2 and
+     the wrists then chattered at the step rate), at 1 ms they track within 0.01 rad/s.
      The robot's base frame is the model's world frame. -->
 <mujoco model="ur10e">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.002" integrator="implicitfast"/>
+  <option timestep="0.001" integrator="implicitfast"/>
   <default>
     <default class="ur10e">
       <joint axis="0 0 1" armature="0.1" damping="1"/>

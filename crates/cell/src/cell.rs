@@ -151,10 +151,12 @@ pub fn assemble(
     mode: Mode,
     cfg: &CellConfig,
     scene: &std::path::Path,
-    plant_cfg: PlantConfig,
+    mut plant_cfg: PlantConfig,
     twin_threads: usize,
     id_base: i64,
 ) -> Result<Assembled, CellError> {
+    // The simulated robot runs at the controller's period.
+    plant_cfg.period_s = cfg.cbf.dt_s;
     let model = ur10e_model().map_err(|e| err("robot model")(&e))?;
     let predictor = Predictor::new(scene, cfg.clone(), model, twin_threads.max(1), SolverKind::ActiveSet)
         .map_err(|e| err("twin")(&e))?;

@@ -30,7 +30,7 @@ use hrc_twin::sim_node::{Pace, SimNodeConfig, run_sim};
 
 use crate::DecisionNode;
 use crate::cell::{Assembled, CellError, assemble};
-use crate::operator::Voice;
+use crate::operator::{OperatorScript, Policy, Voice};
 
 /// Words per second of speech (150 words per minute).
 pub const WORDS_PER_S: f64 = 2.5;
@@ -45,6 +45,8 @@ pub struct Participant {
     /// One-way: how long the operator waits at a silent, stopped robot before giving
     /// the task up, s (4–10).
     pub patience_s: f64,
+    /// Continues refused on one task before the operator gives it up (1–3).
+    pub refusals_before_skip: u32,
     /// Delay of the TurtleBot's placement after its trigger, s (0.5–3).
     pub placement_delay_s: f64,
     /// Offset of the TurtleBot from the scenario's position, m (±0.03 in x and y).
@@ -68,7 +70,7 @@ impl Participant {
             xorshift(&mut s);
         }
         let mut u = |lo: f64, hi: f64| lo + (hi - lo) * xorshift(&mut s);
-        Participant {
+        let mut p = Participant {
             seed,
             reaction_s: u(0.6, 1.6),
             patience_s: u(4.0, 10.0),
@@ -81,7 +83,25 @@ impl Participant {
                 mass_scale: u(0.95, 1.05),
                 damping_scale: u(0.8, 1.2),
                 seed,
+                period_s: hrc_twin::plant::UR_PERIOD_S,
             },
+            refusals_before_skip: 1,
+        };
+        // Drawn last, so that the draws before it stay those of earlier versions.
+        p.refusals_before_skip = 1 + (u(0.0, 3.0) as u32).min(2);
+        p
+    }
+}
+
+impl Participant {
+    /// How this participant talks, for a run bounded by `timeout_s`.
+    pub fn script(&self, timeout_s: f64) -> OperatorScript {
+        OperatorScript {
+            reaction_s: self.reaction_s,
+            accept: true,
+            patience_s: self.patience_s,
+            refusals_before_skip: self.refusals_before_skip,
+            timeout_s,
         }
     }
 }
@@ -243,10 +263,11 @@ pub fn run_once(
     let mut out_err: Option<CellError> = None;
     let mut speech = Speech::default();
     let mut next_action: Option<(f64, &'static str)> = Some((0.5, names::START_JOB));
-    // The phase entry (its start time) the operator last acted on.
-    let mut acted_entry: Option<f64> = None;
-    let mut phase_since = 0.0;
-    let mut last_phase = (Phase::Start, 0i64);
+    let mut policy = Policy::new();
+    // What the transcript last showed of the decision state, and the tool's distance to its goal.
+    let mut logged: Option<(Phase, String)> = None;
+    let mut task_error_m = 0.0;
+    let script = p.script(timeout_s);
     let mut task_started: Vec<Option<f64>> = vec![None; scenario.tasks.len()];
     let mut task_times: Vec<Option<f64>> = vec![None; scenario.tasks.len()];
     let mut job_started: Option<f64> = None;
@@ -278,6 +299,7 @@ pub fn run_once(
                     if s.msg.qp_status == hrc::ControlStatus::QP_SOLVED {
                         min_clearance = min_clearance.min(s.msg.min_clearance_m);
                     }
+                    task_error_m = s.msg.task_error_m;
                     let done = s.msg.state_seq >= seq;
                     out.extend(decision.on_status(&s.msg, now));
                     if done {
@@ -306,6 +328,14 @@ pub fn run_once(
         }
         // Progress of the job.
         let v = decision.machine().view();
+        if logged.as_ref() != Some(&(v.phase, v.detail.clone())) {
+            logged = Some((v.phase, v.detail.clone()));
+            speech.transcript.push((
+                t,
+                "state",
+                format!("{:?}: {} (tool {task_error_m:.3} m from goal)", v.phase, v.detail),
+            ));
+        }
         if job_started.is_none() && v.phase != Phase::Start {
             job_started = Some(t);
         }
@@ -343,22 +373,11 @@ pub fn run_once(
             }
         }
         // The operator.
-        let key = (v.phase, v.pending_proposal_id);
-        if key != last_phase {
-            last_phase = key;
-            phase_since = t;
-        }
-        if next_action.is_none() && acted_entry != Some(phase_since) {
-            let ready = t >= speech.quiet_until + p.reaction_s;
-            next_action = match v.phase {
-                Phase::Idle if ready => Some((t, names::CONTINUE)),
-                Phase::Propose if ready => Some((t, names::YES)),
-                Phase::Blocked if t >= phase_since + p.patience_s => Some((t, names::SKIP)),
-                _ => None,
-            };
-            if next_action.is_some() {
-                acted_entry = Some(phase_since);
-            }
+        policy.observe(v.phase, v.pending_proposal_id, v.task_index, t);
+        if next_action.is_none()
+            && let Some(intent) = policy.decide(&script, t, speech.quiet_until)
+        {
+            next_action = Some((t, intent));
         }
         if let Some((at, intent)) = next_action
             && t >= at
@@ -400,6 +419,8 @@ pub fn run_once(
                     return;
                 }
             }
+            let v = decision.machine().view();
+            policy.answered(v.phase, v.pending_proposal_id, v.task_index, t + speech_s(words));
             match rx.recv_timeout(Duration::from_secs(10)) {
                 Ok(Ok((200, _, _))) => {}
                 Ok(Ok((status, text, _))) => {
@@ -427,6 +448,11 @@ pub fn run_once(
         relaxations_accepted: decision.machine().stats().relaxations_accepted,
         min_clearance_m: min_clearance,
         dialog_s: speech.dialog_s,
-        transcript: speech.transcript,
+        transcript: {
+            // Speech is scheduled when the speaker is free, so lines can be out of order.
+            let mut t = speech.transcript;
+            t.sort_by(|a, b| a.0.total_cmp(&b.0));
+            t
+        },
     })
 }

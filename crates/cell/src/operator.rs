@@ -12,6 +12,7 @@ use hrc_bus::Lcm;
 use hrc_comms::alexa;
 use hrc_comms::intents::names;
 use hrc_comms::signer::LocalSigner;
+use hrc_decision::Phase;
 use hrc_msgs::{channels, hrc};
 use serde_json::Value;
 
@@ -81,6 +82,9 @@ pub struct OperatorScript {
     /// One-way mode: how long the operator waits at a robot that stopped before giving
     /// up on the task and asking for the next one, s.
     pub patience_s: f64,
+    /// Continues that leave the robot waiting on the same task (refused, or a stop
+    /// without motion) before the operator gives the task up.
+    pub refusals_before_skip: u32,
     /// Give up after this long, s.
     pub timeout_s: f64,
 }
@@ -160,10 +164,81 @@ pub fn spoken(intent: &str, slots: &[(&str, &str)]) -> String {
     }
 }
 
-/// Runs the job: opens the skill, starts the job, says continue whenever the robot waits
-/// in Idle, answers proposals, and in one-way mode gives up the task ("skip this task")
-/// when the robot stopped without a word for longer than its patience. Returns at the job end, at `stop`, or at the
-/// timeout.
+/// What the simulated operator does when, shared by the real-time operator and the
+/// experiment's conductor (which run on different clocks): it says continue when the
+/// robot waits in Idle, answers a proposal, gives a task up ("skip this task") when the
+/// robot stopped without a word for longer than its patience or refused the task
+/// `refusals_before_skip` times, and otherwise waits. Times are seconds on the caller's
+/// clock.
+#[derive(Debug, Clone, Default)]
+pub struct Policy {
+    key: Option<(Phase, i64)>,
+    since_s: f64,
+    acted: bool,
+    task: Option<usize>,
+    continues_without_motion: u32,
+}
+
+impl Policy {
+    /// A policy that has seen nothing yet.
+    pub fn new() -> Policy {
+        Policy::default()
+    }
+
+    /// The decision layer is in `phase` (with pending proposal `proposal_id`, 0 for none)
+    /// on job task `task` at `t_s`.
+    pub fn observe(&mut self, phase: Phase, proposal_id: i64, task: Option<usize>, t_s: f64) {
+        if task != self.task {
+            self.task = task;
+            self.continues_without_motion = 0;
+        }
+        if phase == Phase::Execute {
+            self.continues_without_motion = 0;
+        }
+        if self.key != Some((phase, proposal_id)) {
+            self.key = Some((phase, proposal_id));
+            self.since_s = t_s;
+            self.acted = false;
+        }
+    }
+
+    /// The robot answered what the operator said, at `t_s`; if nothing visible changed
+    /// (a refused continue leaves the robot in Idle), the operator may speak again.
+    pub fn answered(&mut self, phase: Phase, proposal_id: i64, task: Option<usize>, t_s: f64) {
+        let unchanged = self.key == Some((phase, proposal_id)) && task == self.task;
+        self.observe(phase, proposal_id, task, t_s);
+        if unchanged {
+            self.since_s = t_s;
+            self.acted = false;
+        }
+    }
+
+    /// What the operator says at `t_s`, if anything. It reacts `reaction_s` after the
+    /// later of the phase's start and `quiet_since_s` (when the robot stopped speaking).
+    pub fn decide(&mut self, script: &OperatorScript, t_s: f64, quiet_since_s: f64) -> Option<&'static str> {
+        let (phase, _) = self.key?;
+        if self.acted {
+            return None;
+        }
+        let ready = t_s >= self.since_s.max(quiet_since_s) + script.reaction_s;
+        let intent = match phase {
+            Phase::Idle if ready && self.continues_without_motion >= script.refusals_before_skip => names::SKIP,
+            Phase::Idle if ready => {
+                self.continues_without_motion += 1;
+                names::CONTINUE
+            }
+            Phase::Propose if ready && script.accept => names::YES,
+            Phase::Propose if ready => names::NO,
+            Phase::Blocked if t_s >= self.since_s + script.patience_s => names::SKIP,
+            _ => return None,
+        };
+        self.acted = true;
+        Some(intent)
+    }
+}
+
+/// Runs the job: opens the skill, starts the job and then talks as [`Policy`] says.
+/// Returns at the job end, at `stop`, or at the timeout.
 pub async fn run_operator(
     voice: &mut Voice,
     lcm: &Lcm,
@@ -196,13 +271,11 @@ pub async fn run_operator(
     transcript.push(Who::Operator, "open the robot");
     transcript.push(Who::Robot, &text);
     talk(voice, &mut result, names::START_JOB, &[]).await?;
-    let reaction = Duration::from_secs_f64(script.reaction_s.max(0.0));
-    let mut phase = -1i8;
-    let mut since = Instant::now();
-    let mut acted_in_phase = false;
-    let mut proposal = 0i64;
-
+    let mut policy = Policy::new();
+    // The last decision state seen: phase, pending proposal, task.
+    let mut seen: Option<(Phase, i64, Option<usize>)> = None;
     let deadline = started + Duration::from_secs_f64(script.timeout_s);
+    let clock = || started.elapsed().as_secs_f64();
     while !stop.load(Ordering::Relaxed) && Instant::now() < deadline {
         while let Some(Ok(u)) = utterances.try_recv() {
             if hrc_comms::sinks::is_robot_initiated(&u.msg) {
@@ -210,42 +283,34 @@ pub async fn run_operator(
             }
         }
         while let Some(Ok(s)) = states.try_recv() {
-            let s = s.msg;
-            if s.state != phase || s.pending_proposal_id != proposal {
-                phase = s.state;
-                proposal = s.pending_proposal_id;
-                since = Instant::now();
-                acted_in_phase = false;
+            if let Some(phase) = crate::decision_node::phase_from_code(s.msg.state) {
+                let task = usize::try_from(s.msg.task_index).ok();
+                seen = Some((phase, s.msg.pending_proposal_id, task));
+                policy.observe(phase, s.msg.pending_proposal_id, task, clock());
             }
         }
-        let waited = since.elapsed();
-        match phase {
-            hrc::DecisionState::STATE_JOB_END => {
-                result.job_ended = true;
-                break;
+        if seen.is_some_and(|(p, _, _)| p == Phase::JobEnd) {
+            result.job_ended = true;
+            break;
+        }
+        if let Some(intent) = policy.decide(script, clock(), 0.0) {
+            match intent {
+                names::YES => result.accepted += 1,
+                names::NO => result.rejected += 1,
+                names::SKIP => result.given_up += 1,
+                _ => {}
             }
-            hrc::DecisionState::STATE_IDLE if !acted_in_phase && waited >= reaction => {
-                acted_in_phase = true;
-                talk(voice, &mut result, names::CONTINUE, &[]).await?;
-            }
-            hrc::DecisionState::STATE_PROPOSE if !acted_in_phase && waited >= reaction => {
-                acted_in_phase = true;
-                if script.accept {
-                    result.accepted += 1;
-                    talk(voice, &mut result, names::YES, &[]).await?;
-                } else {
-                    result.rejected += 1;
-                    talk(voice, &mut result, names::NO, &[]).await?;
+            talk(voice, &mut result, intent, &[]).await?;
+            // What the reply left behind (states published before the reply).
+            while let Some(Ok(s)) = states.try_recv() {
+                if let Some(phase) = crate::decision_node::phase_from_code(s.msg.state) {
+                    seen = Some((phase, s.msg.pending_proposal_id, usize::try_from(s.msg.task_index).ok()));
+                    policy.observe(phase, s.msg.pending_proposal_id, seen.and_then(|x| x.2), clock());
                 }
             }
-            hrc::DecisionState::STATE_BLOCKED
-                if !acted_in_phase && waited >= Duration::from_secs_f64(script.patience_s) =>
-            {
-                acted_in_phase = true;
-                result.given_up += 1;
-                talk(voice, &mut result, names::SKIP, &[]).await?;
+            if let Some((phase, proposal, task)) = seen {
+                policy.answered(phase, proposal, task, clock());
             }
-            _ => {}
         }
         tokio::time::sleep(Duration::from_millis(5)).await;
     }

@@ -143,6 +143,7 @@ pub fn run_clocked(lcm: &Lcm, node: &mut ControllerNode, stop: &AtomicBool, cloc
     let states = lcm.subscribe::<hrc::Ur10eState>(channels::UR10E_STATE, 64)?;
     let mocap = lcm.subscribe::<hrc::MocapFrame>(channels::MOCAP, 64)?;
     let tasks = lcm.subscribe::<hrc::ActiveTask>(channels::ACTIVE_TASK, 64)?;
+    let bridges = lcm.subscribe::<hrc::BridgeStatus>(channels::BRIDGE_STATUS, 64)?;
     let period = Duration::from_secs_f64(node.config().cbf.dt_s);
     let mut stats = RunStats::default();
     while !stop.load(Ordering::Relaxed) {
@@ -166,6 +167,11 @@ pub fn run_clocked(lcm: &Lcm, node: &mut ControllerNode, stop: &AtomicBool, cloc
                 node.on_mocap(&m.msg, now);
             }
         }
+        while let Some(b) = bridges.try_recv() {
+            if let Ok(b) = b {
+                node.on_bridge_status(&b.msg, now);
+            }
+        }
         while let Some(t) = tasks.try_recv() {
             if let Ok(t) = t
                 && node.on_task(&t.msg).is_err()
@@ -181,7 +187,8 @@ pub fn run_clocked(lcm: &Lcm, node: &mut ControllerNode, stop: &AtomicBool, cloc
         if status.flags
             & (hrc::ControlStatus::FLAG_STATE_STALE
                 | hrc::ControlStatus::FLAG_MOCAP_STALE
-                | hrc::ControlStatus::FLAG_NONFINITE_INPUT)
+                | hrc::ControlStatus::FLAG_NONFINITE_INPUT
+                | hrc::ControlStatus::FLAG_BRIDGE_UNHEALTHY)
             != 0
         {
             stats.watchdog_ticks += 1;

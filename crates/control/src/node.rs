@@ -234,7 +234,28 @@ pub struct ControllerNode {
     stalled: bool,
     command: hrc::JointVelocityCommand,
     status: hrc::ControlStatus,
+    bridges: Vec<BridgeHealth>,
 }
+
+/// A hardware bridge's health as its last status showed it.
+#[derive(Debug, Clone, PartialEq)]
+struct BridgeHealth {
+    name: String,
+    healthy: bool,
+    /// When its last status arrived, on the controller's clock, µs.
+    received_utime: i64,
+}
+
+/// A bridge whose status has not arrived for this long counts as unhealthy (it reports
+/// at 2 Hz), s.
+pub const BRIDGE_STATUS_TIMEOUT_S: f64 = 1.5;
+
+/// A bridge whose newest sample was older than this when it reported counts as
+/// unhealthy, s (the state and mocap watchdogs catch shorter gaps).
+pub const BRIDGE_SAMPLE_MAX_AGE_S: f64 = 0.25;
+
+/// Bridges the controller tracks at most (a status from a further name is ignored).
+const MAX_BRIDGES: usize = 8;
 
 impl std::fmt::Debug for ControllerNode {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -280,6 +301,7 @@ impl ControllerNode {
             stalled: false,
             command: hrc::JointVelocityCommand::default(),
             status,
+            bridges: Vec::with_capacity(MAX_BRIDGES),
         })
     }
 
@@ -302,6 +324,21 @@ impl ControllerNode {
             self.ctl.set_previous_command(&if self.nonfinite_state { Vector6::zeros() } else { qd });
         }
         self.state = Some((msg.seq, now_utime, q, qd));
+    }
+
+    /// Takes a hardware bridge's status. Once a bridge has reported, the controller
+    /// commands zero (as for stale input) while that bridge is not connected, has no fresh
+    /// sample, does not forward commands, or has not reported for
+    /// [`BRIDGE_STATUS_TIMEOUT_S`]. A cell without bridges (the simulator) is unaffected.
+    pub fn on_bridge_status(&mut self, msg: &hrc::BridgeStatus, now_utime: i64) {
+        let fresh = msg.last_sample_age_us >= 0 && msg.last_sample_age_us <= (BRIDGE_SAMPLE_MAX_AGE_S * 1e6) as i64;
+        let healthy = msg.connection == hrc::BridgeStatus::CONNECTION_CONNECTED && fresh && msg.forwarding;
+        if let Some(b) = self.bridges.iter_mut().find(|b| b.name == msg.bridge) {
+            b.healthy = healthy;
+            b.received_utime = now_utime;
+        } else if self.bridges.len() < MAX_BRIDGES {
+            self.bridges.push(BridgeHealth { name: msg.bridge.clone(), healthy, received_utime: now_utime });
+        }
     }
 
     /// Takes a mocap frame; bodies are matched by name.
@@ -363,6 +400,10 @@ impl ControllerNode {
         if self.nonfinite_state {
             flags |= hrc::ControlStatus::FLAG_NONFINITE_INPUT;
         }
+        let status_timeout_us = (BRIDGE_STATUS_TIMEOUT_S * 1e6) as i64;
+        if self.bridges.iter().any(|b| !b.healthy || now_utime - b.received_utime > status_timeout_us) {
+            flags |= hrc::ControlStatus::FLAG_BRIDGE_UNHEALTHY;
+        }
         // Obstacles from mocap, with staleness.
         self.obstacles.clear();
         let op = &self.operator;
@@ -392,7 +433,8 @@ impl ControllerNode {
         }
         let stop = hrc::ControlStatus::FLAG_STATE_STALE
             | hrc::ControlStatus::FLAG_MOCAP_STALE
-            | hrc::ControlStatus::FLAG_NONFINITE_INPUT;
+            | hrc::ControlStatus::FLAG_NONFINITE_INPUT
+            | hrc::ControlStatus::FLAG_BRIDGE_UNHEALTHY;
         if flags & stop != 0 {
             let reason = if flags & hrc::ControlStatus::FLAG_NONFINITE_INPUT != 0 {
                 hrc::JointVelocityCommand::REASON_INVALID_INPUT_ZERO

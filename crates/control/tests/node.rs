@@ -241,3 +241,59 @@ fn a_new_task_does_not_inherit_the_stall_flag_while_the_qp_is_not_run() {
     assert_eq!(s.task_id, 2);
     assert!(!s.stalled, "the stall belonged to task 1");
 }
+
+fn bridge(name: &str, connection: i8, age_us: i64, forwarding: bool) -> hrc::BridgeStatus {
+    hrc::BridgeStatus { bridge: name.into(), connection, last_sample_age_us: age_us, forwarding, ..Default::default() }
+}
+
+#[test]
+fn an_unhealthy_or_silent_bridge_is_stale_input() {
+    const UNHEALTHY: i32 = hrc::ControlStatus::FLAG_BRIDGE_UNHEALTHY;
+    const CONNECTED: i8 = hrc::BridgeStatus::CONNECTION_CONNECTED;
+    let mut n = node();
+    n.on_task(&task(1, [-0.6, -0.4, 0.1])).expect("valid");
+    let fresh = |n: &mut ControllerNode, t: i64| {
+        n.on_state(&state(t, HOME), t);
+        n.on_mocap(&mocap(), t);
+        let (cmd, status) = n.tick(t);
+        (cmd.qd_radps, cmd.reason, status.flags)
+    };
+    // No bridge has ever reported (the simulator): nothing to judge.
+    let (qd, _, flags) = fresh(&mut n, MS);
+    assert_eq!(flags & UNHEALTHY, 0);
+    assert!(qd.iter().any(|v| v.abs() > 1e-3));
+    // A healthy RTDE bridge: still moves.
+    n.on_bridge_status(&bridge("ur-rtde", CONNECTED, 2000, true), 2 * MS);
+    let (qd, _, flags) = fresh(&mut n, 3 * MS);
+    assert_eq!(flags & UNHEALTHY, 0);
+    assert!(qd.iter().any(|v| v.abs() > 1e-3));
+    // Each way of being unhealthy commands zero and says why.
+    for (what, b) in [
+        ("disconnected", bridge("ur-rtde", hrc::BridgeStatus::CONNECTION_DISCONNECTED, 2000, true)),
+        ("connecting", bridge("ur-rtde", hrc::BridgeStatus::CONNECTION_CONNECTING, -1, false)),
+        ("old sample", bridge("ur-rtde", CONNECTED, 300_000, true)),
+        ("no sample yet", bridge("ur-rtde", CONNECTED, -1, true)),
+        ("not forwarding", bridge("ur-rtde", CONNECTED, 2000, false)),
+    ] {
+        n.on_bridge_status(&b, 4 * MS);
+        let (qd, reason, flags) = fresh(&mut n, 5 * MS);
+        assert_ne!(flags & UNHEALTHY, 0, "{what}");
+        assert_eq!(qd, [0.0; 6], "{what}");
+        assert_eq!(reason, hrc::JointVelocityCommand::REASON_WATCHDOG_ZERO, "{what}");
+    }
+    // Healthy again, then a second bridge that is not: zero.
+    n.on_bridge_status(&bridge("ur-rtde", CONNECTED, 2000, true), 6 * MS);
+    assert_eq!(fresh(&mut n, 7 * MS).2 & UNHEALTHY, 0);
+    n.on_bridge_status(&bridge("natnet", hrc::BridgeStatus::CONNECTION_DISCONNECTED, -1, true), 8 * MS);
+    assert_ne!(fresh(&mut n, 9 * MS).2 & UNHEALTHY, 0);
+    n.on_bridge_status(&bridge("natnet", CONNECTED, 8000, true), 10 * MS);
+    assert_eq!(fresh(&mut n, 11 * MS).2 & UNHEALTHY, 0);
+    // A bridge that falls silent: unhealthy after 1.5 s without a status.
+    n.on_bridge_status(&bridge("natnet", CONNECTED, 8000, true), 1500 * MS);
+    n.on_bridge_status(&bridge("ur-rtde", CONNECTED, 2000, true), 1500 * MS);
+    assert_eq!(fresh(&mut n, 3000 * MS).2 & UNHEALTHY, 0, "both statuses are 1.5 s old");
+    n.on_bridge_status(&bridge("ur-rtde", CONNECTED, 2000, true), 3001 * MS);
+    let (qd, _, flags) = fresh(&mut n, 3001 * MS);
+    assert_ne!(flags & UNHEALTHY, 0, "natnet silent for 1.501 s");
+    assert_eq!(qd, [0.0; 6]);
+}

@@ -133,6 +133,12 @@ impl Model {
         self.inner.ffi().opt.timestep
     }
 
+    /// Physics steps per control period of `period_s`: the period must be a whole
+    /// multiple (≥ 1) of the model's time step.
+    pub fn substeps(&self, period_s: f64) -> Result<usize, TwinError> {
+        substeps(period_s, self.timestep_s())
+    }
+
     /// Steps a fresh simulation of this model `steps` times and returns its time, s.
     pub fn simulate_from_rest(&self, steps: usize) -> f64 {
         let mut data = MjData::new(&self.inner);
@@ -141,4 +147,19 @@ impl Model {
         }
         data.time()
     }
+}
+
+/// Physics steps of `timestep_s` in one control period `period_s`; an error unless the
+/// period is a whole multiple (≥ 1) of the time step.
+pub(crate) fn substeps(period_s: f64, timestep_s: f64) -> Result<usize, TwinError> {
+    let n = (period_s / timestep_s).round();
+    if !(period_s.is_finite() && timestep_s > 0.0 && (1.0..=1000.0).contains(&n))
+        || (n * timestep_s - period_s).abs() > 1e-9 * period_s.max(1e-3)
+    {
+        return Err(TwinError::Config {
+            field: "control period / MJCF timestep (must be a whole multiple)",
+            value: period_s,
+        });
+    }
+    Ok(n as usize)
 }

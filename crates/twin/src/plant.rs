@@ -5,6 +5,12 @@
 //! predictions can be checked against something that behaves differently. Commands go
 //! through the MJCF's velocity actuators, like speedj on the robot; a command that
 //! expires is replaced by zero velocity.
+//!
+//! The robot's joint controller holds a commanded velocity under load: the plant adds an
+//! integral term to the actuators' proportional velocity servo, so that the mismatched
+//! gravity compensation of a scaled mass shows in transients but leaves no steady
+//! velocity error (which the position task, proportional only, would turn into a
+//! standing offset of about a centimetre). The twin's ideal model needs no such term.
 
 use std::collections::VecDeque;
 use std::path::Path;
@@ -84,6 +90,9 @@ pub struct PlantConfig {
     pub damping_scale: f64,
     /// Seed of the noise.
     pub seed: u64,
+    /// Control period, s: one [`Plant::step`], during which a command holds; a whole
+    /// multiple of the MJCF's physics time step (the cell's `cbf.dt_s`).
+    pub period_s: f64,
 }
 
 impl PlantConfig {
@@ -96,12 +105,16 @@ impl PlantConfig {
             mass_scale: 1.0,
             damping_scale: 1.0,
             seed: 1,
+            period_s: UR_PERIOD_S,
         }
     }
 
     /// Checks ranges; the error names the field.
     pub fn validate(&self) -> Result<(), TwinError> {
         let bad = |field: &'static str, value: f64| TwinError::Config { field, value };
+        if !(self.period_s.is_finite() && self.period_s > 0.0 && self.period_s <= 0.1) {
+            return Err(bad("period_s", self.period_s));
+        }
         for (f, v) in
             [("latency_s", self.latency_s), ("noise_q_rad", self.noise_q_rad), ("noise_qd_radps", self.noise_qd_radps)]
         {
@@ -141,9 +154,22 @@ pub struct Plant {
     tcp_site: usize,
     pending: VecDeque<(f64, f64, [f64; 6])>,
     active: Option<(f64, [f64; 6])>,
+    /// Integral of the joint velocity error, rad.
+    servo_integral_rad: [f64; 6],
+    /// Physics steps per control period.
+    substeps: usize,
     cfg: PlantConfig,
     rng: u64,
 }
+
+/// The UR10e controller's period (RTDE at 500 Hz), s.
+pub const UR_PERIOD_S: f64 = 0.002;
+
+/// Integral gain of the robot's joint velocity servo, 1/s (time constant 0.1 s).
+pub const SERVO_INTEGRAL_GAIN_PER_S: f64 = 10.0;
+/// Largest velocity correction the integral term may add, rad/s (anti-windup; a 5 %
+/// mass error needs below 0.002 rad/s at the shoulder).
+pub const SERVO_INTEGRAL_LIMIT_RADPS: f64 = 0.05;
 
 impl std::fmt::Debug for Plant {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -177,6 +203,7 @@ impl Plant {
         for &d in &index.dof_adr {
             model.dof_damping_mut()[d] *= cfg.damping_scale;
         }
+        let substeps = crate::substeps(cfg.period_s, model.ffi().opt.timestep)?;
         let mut data = MjData::new(Box::new(model));
         if data.model().ffi().nkey > 0 {
             let _ = data.reset_keyframe(0);
@@ -187,7 +214,17 @@ impl Plant {
         }
         data.forward();
         let rng = cfg.seed ^ 0x9e37_79b9_7f4a_7c15;
-        Ok(Plant { data, index, tcp_site, pending: VecDeque::new(), active: None, cfg, rng })
+        Ok(Plant {
+            data,
+            index,
+            tcp_site,
+            pending: VecDeque::new(),
+            active: None,
+            servo_integral_rad: [0.0; 6],
+            substeps,
+            cfg,
+            rng,
+        })
     }
 
     /// Simulation time, s.
@@ -195,9 +232,9 @@ impl Plant {
         self.data.ffi().time
     }
 
-    /// Time step, s.
+    /// Time of one [`Plant::step`] (the control period), s.
     pub fn timestep_s(&self) -> f64 {
-        self.data.model().ffi().opt.timestep
+        self.cfg.period_s
     }
 
     /// A joint-velocity command arriving now; it takes effect after the latency and
@@ -209,8 +246,14 @@ impl Plant {
         self.pending.push_back((apply, apply + valid_for_s.max(0.0), qd));
     }
 
-    /// One physics step.
+    /// One control period: the physics steps it takes.
     pub fn step(&mut self) {
+        for _ in 0..self.substeps {
+            self.physics_step();
+        }
+    }
+
+    fn physics_step(&mut self) {
         let now = self.time_s();
         while let Some(&(apply, until, qd)) = self.pending.front() {
             if apply > now + 1e-12 {
@@ -223,8 +266,14 @@ impl Plant {
             Some((until, qd)) if until >= now => qd,
             _ => [0.0; 6],
         };
-        for (&a, v) in self.index.actuator.iter().zip(qd) {
-            self.data.ctrl_mut()[a] = v;
+        let dt = self.data.model().ffi().opt.timestep;
+        let qd_true = self.true_qd();
+        for i in 0..6 {
+            let limit = SERVO_INTEGRAL_LIMIT_RADPS / SERVO_INTEGRAL_GAIN_PER_S;
+            let acc = self.servo_integral_rad[i] + (qd[i] - qd_true[i]) * dt;
+            self.servo_integral_rad[i] = acc.clamp(-limit, limit);
+            self.data.ctrl_mut()[self.index.actuator[i]] =
+                qd[i] + SERVO_INTEGRAL_GAIN_PER_S * self.servo_integral_rad[i];
         }
         self.data.step();
     }

@@ -218,6 +218,8 @@ struct TwinModel {
     index: CellIndex,
     geom_is_arm: Vec<bool>,
     geom_names: Vec<String>,
+    /// Physics steps per control period.
+    substeps: usize,
 }
 
 /// The predictor: model, configuration and the number of worker threads.
@@ -251,6 +253,7 @@ impl Predictor {
         let model = MjModel::from_xml(scene)
             .map_err(|e| TwinError::Model { source_name: scene.display().to_string(), message: e.to_string() })?;
         let index = CellIndex::resolve(&model)?;
+        let substeps = crate::substeps(cfg.cbf.dt_s, model.ffi().opt.timestep)?;
         let ngeom = model.ffi().ngeom as usize;
         let geom_is_arm =
             (0..ngeom).map(|g| is_arm_body(&model, model.geom_bodyid()[g] as usize, index.shoulder)).collect();
@@ -266,7 +269,7 @@ impl Predictor {
         let template = CbfController::new(robot, cfg.cbf_params(), cfg.obstacles.len() + 1)
             .map_err(|e| TwinError::Cbf(e.to_string()))?;
         Ok(Predictor {
-            twin: TwinModel { model, index, geom_is_arm, geom_names },
+            twin: TwinModel { model, index, geom_is_arm, geom_names, substeps },
             cfg,
             template,
             threads: threads.max(1),
@@ -818,17 +821,19 @@ impl<'m> Worker<'m> {
             for i in 0..6 {
                 self.data.ctrl_mut()[twin.index.actuator[i]] = out.qd_radps[i];
             }
-            self.data.step();
-            for con in self.data.contact() {
-                let [g1, g2] = [con.geom[0] as usize, con.geom[1] as usize];
-                let (arm, other) = match (twin.geom_is_arm[g1], twin.geom_is_arm[g2]) {
-                    (true, false) => (g1, g2),
-                    (false, true) => (g2, g1),
-                    _ => continue,
-                };
-                let pair = (twin.geom_names[arm].clone(), twin.geom_names[other].clone());
-                if !r.contacts.iter().any(|(a, o, _)| (a, o) == (&pair.0, &pair.1)) {
-                    r.contacts.push((pair.0, pair.1, t + dt));
+            for _ in 0..twin.substeps {
+                self.data.step();
+                for con in self.data.contact() {
+                    let [g1, g2] = [con.geom[0] as usize, con.geom[1] as usize];
+                    let (arm, other) = match (twin.geom_is_arm[g1], twin.geom_is_arm[g2]) {
+                        (true, false) => (g1, g2),
+                        (false, true) => (g2, g1),
+                        _ => continue,
+                    };
+                    let pair = (twin.geom_names[arm].clone(), twin.geom_names[other].clone());
+                    if !r.contacts.iter().any(|(a, o, _)| (a, o) == (&pair.0, &pair.1)) {
+                        r.contacts.push((pair.0, pair.1, t + dt));
+                    }
                 }
             }
             if !r.contacts.is_empty() {

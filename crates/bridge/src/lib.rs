@@ -1,0 +1,15 @@
+//! Hardware bridges: they put a real UR10e (RTDE) and a real OptiTrack system (NatNet)
+//! onto the bus in the same messages the simulator publishes, and report their own
+//! health on `HRC_BRIDGE_STATUS`, which the controller treats as an input (a stale or
+//! unhealthy bridge is stale input: zero command).
+//!
+//! - [`health`]: [`Health`], the counters every bridge keeps (connection, sample rate,
+//!   age of the newest sample, decode errors per kind, logged once per kind) and the
+//!   status message made from them.
+//!
+//! The protocols themselves live in `hrc-rtde` and `hrc-natnet`, which know nothing of
+//! the bus; the bridges convert at this edge.
+
+pub mod health;
+
+pub use health::{Connection, Health};
