@@ -124,9 +124,11 @@ pub fn table(t: &Anova) -> String {
         "{:<20} {:>12} {:>4} {:>12} {:>10} {:>10} {:>10}\n",
         "Source of Variation", "SS", "df", "MS", "F", "P-value", "F crit"
     ));
+    // Five decimals as in the paper; below that, the digits that are there.
+    let p = if t.p_value >= 1e-5 { format!("{:.5}", t.p_value) } else { format!("{:.2e}", t.p_value) };
     s.push_str(&format!(
-        "{:<20} {:>12.3} {:>4} {:>12.3} {:>10.3} {:>10.5} {:>10.5}\n",
-        "Between Groups", t.ss_between, t.df_between, t.ms_between, t.f, t.p_value, t.f_critical
+        "{:<20} {:>12.3} {:>4} {:>12.3} {:>10.3} {:>10} {:>10.5}\n",
+        "Between Groups", t.ss_between, t.df_between, t.ms_between, t.f, p, t.f_critical
     ));
     s.push_str(&format!("{:<20} {:>12.3} {:>4} {:>12.3}\n", "Within Groups", t.ss_within, t.df_within, t.ms_within));
     s.push_str(&format!("{:<20} {:>12.3} {:>4}\n", "Total", t.ss_between + t.ss_within, t.df_between + t.df_within));

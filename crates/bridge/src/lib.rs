@@ -6,10 +6,14 @@
 //! - [`health`]: [`Health`], the counters every bridge keeps (connection, sample rate,
 //!   age of the newest sample, decode errors per kind, logged once per kind) and the
 //!   status message made from them.
+//! - [`calibration`]: [`Calibration`], the capture-to-world transform and name map of
+//!   the NatNet bridge.
 //!
 //! The protocols themselves live in `hrc-rtde` and `hrc-natnet`, which know nothing of
 //! the bus; the bridges convert at this edge.
 
+pub mod calibration;
 pub mod health;
 
+pub use calibration::Calibration;
 pub use health::{Connection, Health};

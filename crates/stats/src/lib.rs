@@ -8,7 +8,7 @@
 
 mod special;
 
-pub use special::{f_cdf, f_quantile, ln_gamma, regularized_incomplete_beta};
+pub use special::{f_cdf, f_quantile, f_sf, ln_gamma, regularized_incomplete_beta};
 
 /// One group: its size, the sum of its values and their sample variance (n − 1).
 #[derive(Debug, Clone, PartialEq)]
@@ -126,7 +126,7 @@ pub fn anova(groups: &[GroupSummary], alpha: f64) -> Result<Anova, StatsError> {
     let ms_within = ss_within / df_within as f64;
     let f = ms_between / ms_within;
     let (d1, d2) = (df_between as f64, df_within as f64);
-    let p_value = (1.0 - f_cdf(f, d1, d2)).clamp(0.0, 1.0);
+    let p_value = f_sf(f, d1, d2).clamp(0.0, 1.0);
     let f_critical = f_quantile(1.0 - alpha, d1, d2);
     Ok(Anova {
         groups: groups.to_vec(),

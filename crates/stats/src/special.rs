@@ -88,6 +88,22 @@ pub fn f_cdf(f: f64, d1: f64, d2: f64) -> f64 {
     regularized_incomplete_beta(d1 * f / (d1 * f + d2), d1 / 2.0, d2 / 2.0)
 }
 
+/// The upper tail `1 − f_cdf(f, d1, d2)`, computed directly (as `I_x(d2/2, d1/2)` with
+/// `x = d2 / (d2 + d1 f)`) so that small p-values keep their digits instead of
+/// cancelling to 0 or 1e-16.
+pub fn f_sf(f: f64, d1: f64, d2: f64) -> f64 {
+    if f.is_nan() {
+        return f64::NAN;
+    }
+    if f <= 0.0 {
+        return 1.0;
+    }
+    if f.is_infinite() {
+        return 0.0;
+    }
+    regularized_incomplete_beta(d2 / (d2 + d1 * f), d2 / 2.0, d1 / 2.0)
+}
+
 /// The value f with `f_cdf(f, d1, d2) = q`, q in (0, 1), by bisection to full precision.
 pub fn f_quantile(q: f64, d1: f64, d2: f64) -> f64 {
     if !(q > 0.0 && q < 1.0) {

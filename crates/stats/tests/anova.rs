@@ -75,6 +75,14 @@ fn agrees_with_scipy_on_random_samples() {
             .collect();
         cases.push(data);
     }
+    // Widely separated groups, p-values far below 1e-10 (the experiment's own case):
+    // compared relatively.
+    for k in 0..10 {
+        let data: Vec<Vec<f64>> = (0..2 + k % 2)
+            .map(|j| (0..6 + k).map(|_| 50.0 + (8.0 + 4.0 * k as f64) * j as f64 + 3.0 * next()).collect())
+            .collect();
+        cases.push(data);
+    }
     let json: Vec<String> = cases
         .iter()
         .map(|c| {
@@ -105,6 +113,7 @@ fn agrees_with_scipy_on_random_samples() {
     let lines: Vec<String> = String::from_utf8_lossy(&out.stdout).lines().map(str::to_owned).collect();
     assert_eq!(lines.len(), cases.len());
     let mut worst = (0.0f64, 0.0f64, 0.0f64);
+    let (mut worst_small_p, mut smallest_p) = (0.0f64, 1.0f64);
     for (c, line) in cases.iter().zip(&lines) {
         let v: Vec<f64> = line.split_whitespace().map(|x| x.parse().expect("number")).collect();
         let groups: Vec<GroupSummary> = c
@@ -117,7 +126,14 @@ fn agrees_with_scipy_on_random_samples() {
         worst.0 = worst.0.max(rel(t.f, v[0]));
         worst.1 = worst.1.max((t.p_value - v[1]).abs().min(rel(t.p_value, v[1])));
         worst.2 = worst.2.max(rel(t.f_critical, v[2]));
+        if v[1] < 1e-10 {
+            worst_small_p = worst_small_p.max(rel(t.p_value, v[1]));
+            smallest_p = smallest_p.min(v[1]);
+        }
     }
+    eprintln!("p below 1e-10 (down to {smallest_p:.1e}): rel {worst_small_p:.1e}");
+    assert!(smallest_p < 1e-20, "the separated cases reach tiny p-values");
+    assert!(worst_small_p < 1e-8, "small p-values differ relatively by {worst_small_p}");
     eprintln!(
         "vs scipy over {} cases: F rel {:.1e}, p {:.1e}, F crit rel {:.1e}",
         cases.len(),
