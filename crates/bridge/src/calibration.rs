@@ -122,7 +122,8 @@ mod tests {
         // Motive's y (up) is the world's z; its z is the world's -y.
         let (p, q) = c.to_world([0.0, 1.0, 2.0], [1.0, 0.0, 0.0, 0.0]);
         assert!((p[0] + 0.4).abs() < 1e-12 && (p[1] + 2.0).abs() < 1e-12 && (p[2] - 1.0).abs() < 1e-12, "{p:?}");
-        assert!((q[0] - 0.7071067811865476).abs() < 1e-12 && (q[1] - 0.7071067811865476).abs() < 1e-12);
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        assert!((q[0] - h).abs() < 1e-12 && (q[1] - h).abs() < 1e-12);
         assert_eq!(c.name("TurtleBot3"), "turtlebot");
         assert_eq!(c.name("Hand"), "Hand");
         assert_eq!(Calibration::identity().to_world([1.0, 2.0, 3.0], [1.0, 0.0, 0.0, 0.0]).0, [1.0, 2.0, 3.0]);
