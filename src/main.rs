@@ -2,6 +2,7 @@
 //! every subcommand lives in its own module.
 
 mod anova;
+mod bridge;
 mod buscheck;
 mod experiment;
 mod fidelity;
@@ -75,6 +76,10 @@ enum Command {
     /// Run the simulated UR10e (a MuJoCo plant with optional latency, noise and model
     /// mismatch): state at 500 Hz, mocap at 120 Hz, applies joint-velocity commands.
     Sim(nodes::SimArgs),
+    /// Hardware bridges onto the bus: a UR10e over RTDE, OptiTrack Motive over NatNet;
+    /// each publishes its health on HRC_BRIDGE_STATUS.
+    #[command(subcommand)]
+    Bridge(bridge::BridgeCommand),
 }
 
 fn main() {
@@ -94,6 +99,7 @@ fn main() {
         Command::Reach(args) => reach::run(cli.lcm_url.as_deref(), &args),
         Command::Controller(args) => nodes::run_controller(cli.lcm_url.as_deref(), &args),
         Command::Sim(args) => nodes::run_sim_node(cli.lcm_url.as_deref(), &args),
+        Command::Bridge(cmd) => bridge::run(cli.lcm_url.as_deref(), &cmd),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

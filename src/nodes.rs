@@ -97,6 +97,18 @@ pub struct SimArgs {
     /// Mocap rate, Hz.
     #[arg(long, default_value_t = 120.0)]
     mocap_hz: f64,
+    /// Also serve the robot's state over RTDE here, as a UR10e controller does (e.g.
+    /// 127.0.0.1:30004, the port ur_rtde insists on).
+    #[arg(long, value_name = "ADDR")]
+    rtde_listen: Option<String>,
+    /// Accept the bridge's speedj program here (as the robot's port 30003); default: the
+    /// host of --rtde-listen, port 30003.
+    #[arg(long, value_name = "ADDR", requires = "rtde_listen")]
+    rtde_script_listen: Option<String>,
+    /// The robot speaks only RTDE: no state on the bus and no bus commands; the uploaded
+    /// program moves the arm (run `hrc bridge ur` to put it on the bus). Real-time pace.
+    #[arg(long, requires = "rtde_listen")]
+    rtde_only: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -152,17 +164,50 @@ pub fn run_sim_node(lcm_url: Option<&str>, args: &SimArgs) -> anyhow::Result<()>
             PaceArg::Lockstep => Pace::Lockstep,
         },
         mocap_hz: args.mocap_hz,
+        robot_on_bus: !args.rtde_only,
         duration_s: args.duration,
         command_timeout: Duration::from_millis(50),
     };
     eprintln!(
-        "simulated UR10e: {} ({:?}), publishing state at 500 Hz, mocap at {} Hz",
+        "simulated UR10e: {} ({:?}), {}mocap at {} Hz",
         scene.display(),
         args.pace,
+        if args.rtde_only { "" } else { "publishing state at 500 Hz, " },
         args.mocap_hz
     );
+    if args.rtde_only && args.pace != PaceArg::Realtime {
+        bail!("--rtde-only needs --pace realtime (an RTDE client sets its own pace)");
+    }
+    let mut rtde = match &args.rtde_listen {
+        None => None,
+        Some(addr) => {
+            let script = match &args.rtde_script_listen {
+                Some(s) => s.clone(),
+                None => {
+                    let host = addr.rsplit_once(':').map_or(addr.as_str(), |(h, _)| h);
+                    format!("{host}:{}", hrc_rtde::script::REALTIME_PORT)
+                }
+            };
+            let r = hrc_bridge::sim_robot::SimRtdeRobot::bind(addr, Some(&script), args.rtde_only)?;
+            eprintln!(
+                "simulated UR10e: RTDE on {}, program upload on {}{}",
+                r.rtde_addr(),
+                script,
+                if args.rtde_only {
+                    " (RTDE only: the uploaded program moves the arm)"
+                } else {
+                    " (read-only: the bus commands the arm)"
+                }
+            );
+            Some(r)
+        }
+    };
     let stop = AtomicBool::new(false);
-    let stats = run_sim(&lcm, &mut plant, &node_cfg, &stop, |_| {})?;
+    let stats = run_sim(&lcm, &mut plant, &node_cfg, &stop, |p| {
+        if let Some(r) = rtde.as_mut() {
+            hrc_cell::cell::serve_rtde(r, p, args.rtde_only);
+        }
+    })?;
     eprintln!("simulation ended: {stats:?}");
     Ok(())
 }

@@ -77,6 +77,7 @@ pub fn run(lcm_url: Option<&str>, args: &ReachArgs) -> anyhow::Result<()> {
     let sim_cfg = SimNodeConfig {
         pace: if args.pace == PaceArg::Realtime { Pace::RealTime } else { Pace::Lockstep },
         mocap_hz: 120.0,
+        robot_on_bus: true,
         duration_s: Some(args.timeout),
         command_timeout: Duration::from_millis(100),
     };

@@ -55,6 +55,11 @@ pub struct UpArgs {
     /// for a real Echo).
     #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:8080")]
     voice_listen: SocketAddr,
+    /// Also serve the simulated robot's state over RTDE here (e.g. 127.0.0.1:30004, as a
+    /// UR10e controller does), read-only: ur_rtde's RTDEReceiveInterface or any RTDE
+    /// client can watch the cell's arm.
+    #[arg(long, value_name = "ADDR")]
+    rtde_listen: Option<String>,
     /// Serve HTTPS with this PEM certificate chain (with --tls-key).
     #[arg(long, value_name = "FILE")]
     tls_cert: Option<PathBuf>,
@@ -249,6 +254,11 @@ pub fn run(lcm_url: Option<&str>, args: &UpArgs) -> anyhow::Result<()> {
     opts.twin_threads = args.twin_threads;
     opts.sink = sink;
     opts.scripted = scripted;
+    if let Some(addr) = &args.rtde_listen {
+        let r = hrc_bridge::sim_robot::SimRtdeRobot::bind(addr, None, false)?;
+        eprintln!("simulated UR10e: RTDE on {} (read-only)", r.rtde_addr());
+        opts.rtde = Some(r);
+    }
     let name = opts.scenario.name.clone();
     let report = run_cell(opts, &lcm, &stop, &transcript)?;
     let (st, done) = (&report.stats, &report.done);

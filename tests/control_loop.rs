@@ -58,6 +58,7 @@ fn closed_loop(goal: [f64; 3], turtlebot: [f64; 3], sim_s: f64) -> Run {
     let cfg = SimNodeConfig {
         pace: Pace::Lockstep,
         mocap_hz: 120.0,
+        robot_on_bus: true,
         duration_s: Some(sim_s),
         command_timeout: Duration::from_millis(200),
     };
@@ -137,6 +138,7 @@ fn the_arm_stops_when_states_stop() {
     let cfg = SimNodeConfig {
         pace: Pace::RealTime,
         mocap_hz: 120.0,
+        robot_on_bus: true,
         duration_s: Some(0.5),
         command_timeout: Duration::from_millis(20),
     };

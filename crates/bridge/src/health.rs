@@ -3,7 +3,8 @@
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
-use hrc_msgs::hrc;
+use hrc_bus::{BusError, Lcm, now_utime};
+use hrc_msgs::{channels, hrc};
 
 /// The state of a bridge's link to its device.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -30,7 +31,12 @@ pub struct Health {
     kinds_seen: Vec<String>,
     forwarding: bool,
     detail: String,
+    /// When the next periodic status is due.
+    next_status: Instant,
 }
+
+/// Status period, s (2 Hz).
+pub const STATUS_PERIOD_S: f64 = 0.5;
 
 impl Health {
     /// A bridge called `name` ("ur-rtde", "natnet"), disconnected, nothing received.
@@ -45,6 +51,7 @@ impl Health {
             kinds_seen: Vec::new(),
             forwarding: false,
             detail: String::new(),
+            next_status: Instant::now(),
         }
     }
 
@@ -138,6 +145,17 @@ impl Health {
     pub fn rate_hz(&mut self, now: Instant) -> f64 {
         self.trim(now);
         self.window.len() as f64
+    }
+
+    /// Publishes the status on `HRC_BRIDGE_STATUS` if one is due (every
+    /// [`STATUS_PERIOD_S`]) or `now_too` (a change worth reporting at once).
+    pub fn publish_status(&mut self, lcm: &Lcm, now_too: bool) -> Result<(), BusError> {
+        let now = Instant::now();
+        if now_too || now >= self.next_status {
+            self.next_status = now + Duration::from_secs_f64(STATUS_PERIOD_S);
+            lcm.publish(channels::BRIDGE_STATUS, &self.status(now, now_utime()))?;
+        }
+        Ok(())
     }
 
     /// The status at `now` (`utime` is the bus time stamp).

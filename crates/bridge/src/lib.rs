@@ -8,12 +8,22 @@
 //!   status message made from them.
 //! - [`calibration`]: [`Calibration`], the capture-to-world transform and name map of
 //!   the NatNet bridge.
+//! - [`natnet`]: the NatNet bridge (`hrc bridge natnet`): Motive's frames to
+//!   `HRC_MOCAP`, reconnecting when the stream falls silent.
+//! - [`ur`]: the UR10e bridge (`hrc bridge ur`): RTDE state to `HRC_UR10E_STATE`, bus
+//!   commands to the robot through an uploaded `speedj` program with the robot's
+//!   watchdog; commands go only while the robot runs normally and never after they expire.
+//! - [`sim_robot`]: the simulated robot's RTDE face (`--rtde-listen`): the plant's state
+//!   served as a UR10e controller serves it, the bridge's program emulated.
 //!
 //! The protocols themselves live in `hrc-rtde` and `hrc-natnet`, which know nothing of
 //! the bus; the bridges convert at this edge.
 
 pub mod calibration;
 pub mod health;
+pub mod natnet;
+pub mod sim_robot;
+pub mod ur;
 
 pub use calibration::Calibration;
 pub use health::{Connection, Health};

@@ -50,6 +50,8 @@ pub struct CellOptions {
     pub scripted: Option<(OperatorScript, Option<Arc<LocalSigner>>)>,
     /// Told the endpoint address once every node listens (for external operators).
     pub ready: Option<mpsc::Sender<SocketAddr>>,
+    /// Also serve the simulated robot's state over RTDE (read-only: the bus commands it).
+    pub rtde: Option<hrc_bridge::sim_robot::SimRtdeRobot>,
 }
 
 impl CellOptions {
@@ -75,7 +77,23 @@ impl CellOptions {
             sink: None,
             scripted: None,
             ready: None,
+            rtde: None,
         })
+    }
+}
+
+/// One control period of the simulated robot's RTDE face: publishes what `plant`
+/// measures and, with `apply_commands`, makes the plant follow the uploaded program.
+pub fn serve_rtde(robot: &mut hrc_bridge::sim_robot::SimRtdeRobot, plant: &mut Plant, apply_commands: bool) {
+    use hrc_bridge::sim_robot::{ArmCommand, RobotSample};
+    let s = plant.measured_state();
+    let m = RobotSample { time_s: s.time_s, q_rad: s.q_rad, qd_radps: s.qd_radps, tcp_pose_base: s.tcp_pose_base };
+    let cmd = robot.step(&m, std::time::Instant::now());
+    if apply_commands {
+        match cmd {
+            ArmCommand::Velocity { qd_radps, valid_s } => plant.command(qd_radps, valid_s),
+            ArmCommand::Stop => plant.command([0.0; 6], 0.0),
+        }
     }
 }
 
@@ -195,6 +213,7 @@ pub fn run_cell(
         sink,
         scripted,
         ready,
+        mut rtde,
     } = opts;
     let Assembled { predictor, mut plant, mut decision } =
         assemble(&scenario, mode, &cfg, &scene, plant_cfg, twin_threads, now_utime())?;
@@ -329,9 +348,18 @@ pub fn run_cell(
     let mut min_clearance = f64::INFINITY;
     let mut by_task: Vec<(i64, f64)> = Vec::new();
     let mut contact_steps = 0u64;
-    let sim_cfg =
-        SimNodeConfig { pace, mocap_hz: 120.0, duration_s: None, command_timeout: Duration::from_millis(100) };
+    let sim_cfg = SimNodeConfig {
+        pace,
+        mocap_hz: 120.0,
+        robot_on_bus: true,
+        duration_s: None,
+        command_timeout: Duration::from_millis(100),
+    };
     let sim = run_sim(lcm, &mut plant, &sim_cfg, stop, |p| {
+        if let Some(r) = rtde.as_mut() {
+            // Read-only: the cell's controller commands the plant over the bus.
+            serve_rtde(r, p, false);
+        }
         while let Some(Ok(s)) = states.try_recv() {
             for (k, pl) in scenario.placements.iter().enumerate() {
                 if triggered[k].is_none()

@@ -278,6 +278,7 @@ pub fn run_once(
     let sim_cfg = SimNodeConfig {
         pace: Pace::Simulated { t0_utime: T0 },
         mocap_hz: 120.0,
+        robot_on_bus: true,
         duration_s: Some(timeout_s),
         command_timeout: Duration::from_secs(5),
     };

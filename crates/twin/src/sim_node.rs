@@ -50,6 +50,10 @@ pub struct SimNodeConfig {
     pub duration_s: Option<f64>,
     /// Lockstep: how long to wait for a command before stepping with the last one.
     pub command_timeout: Duration,
+    /// Publish the robot's state on the bus and apply the bus's joint-velocity commands.
+    /// False when the robot speaks only another protocol (RTDE, from `on_step`) and a
+    /// bridge puts it on the bus; real-time pacing only.
+    pub robot_on_bus: bool,
 }
 
 /// Counters of a run.
@@ -81,6 +85,9 @@ pub fn run_sim(
     mut on_step: impl FnMut(&mut Plant),
 ) -> Result<SimStats, TwinError> {
     let bus = |e: hrc_bus::BusError| TwinError::Bus(e.to_string());
+    if !cfg.robot_on_bus && cfg.pace != Pace::RealTime {
+        return Err(TwinError::Config { field: "robot_on_bus = false needs real-time pacing", value: 0.0 });
+    }
     let commands = lcm.subscribe::<hrc::JointVelocityCommand>(channels::JOINT_VELOCITY_COMMAND, 64).map_err(bus)?;
     let dt = plant.timestep_s();
     let mocap_period = 1.0 / cfg.mocap_hz;
@@ -147,9 +154,12 @@ pub fn run_sim(
             stats.mocap_frames += 1;
             next_mocap += mocap_period;
         }
-        lcm.publish(channels::UR10E_STATE, &state).map_err(bus)?;
+        if cfg.robot_on_bus {
+            lcm.publish(channels::UR10E_STATE, &state).map_err(bus)?;
+        }
         // Commands.
         match cfg.pace {
+            Pace::RealTime if !cfg.robot_on_bus => while commands.try_recv().is_some() {},
             Pace::Lockstep | Pace::Simulated { .. } => {
                 let deadline = Instant::now() + cfg.command_timeout;
                 let mut answered = false;

@@ -1,0 +1,190 @@
+//! The NatNet bridge: Motive's stream → `HRC_MOCAP`, in the world frame and with the
+//! scene's body names, plus its health on `HRC_BRIDGE_STATUS`.
+//!
+//! It connects (CONNECT, SERVERINFO, MODELDEF through `hrc_natnet::client`), converts
+//! each frame's rigid bodies with the [`Calibration`], and publishes them with the
+//! tracking-valid flag and mean marker error. A stream that falls silent for
+//! [`SILENCE_S`] counts as lost: the bridge reports it and connects again. Undecodable
+//! packets are counted by kind (logged once each) and never published.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use hrc_bus::{Lcm, now_utime};
+use hrc_msgs::{channels, hrc};
+use hrc_natnet::client::{ClientConfig, NatNetClient};
+use hrc_natnet::{ErrorKind, FrameOfData};
+
+use crate::calibration::Calibration;
+use crate::health::{Connection, Health};
+
+/// The bridge's name on `HRC_BRIDGE_STATUS`.
+pub const NAME: &str = "natnet";
+/// No frame for this long: the stream is lost, s.
+pub const SILENCE_S: f64 = 1.0;
+
+/// Settings of the NatNet bridge.
+#[derive(Debug, Clone)]
+pub struct NatNetBridgeConfig {
+    /// How to reach Motive.
+    pub client: ClientConfig,
+    /// Capture frame to world frame, names.
+    pub calibration: Calibration,
+    /// Wait between connection attempts.
+    pub retry: Duration,
+}
+
+/// Counters of a run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct NatNetBridgeStats {
+    /// Frames published.
+    pub frames: u64,
+    /// Connections made.
+    pub connects: u64,
+    /// Packets that did not decode.
+    pub decode_errors: u64,
+}
+
+/// A bus error, the only way the bridge itself fails (the device's errors are reported
+/// in its status and retried).
+#[derive(Debug)]
+pub struct BridgeError(pub String);
+
+impl std::fmt::Display for BridgeError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for BridgeError {}
+
+/// A NatNet frame as the bus's mocap frame; bodies named by `name_of` (the model
+/// definitions), then the calibration.
+pub fn to_mocap(
+    frame: &FrameOfData,
+    name_of: impl Fn(i32) -> Option<String>,
+    calibration: &Calibration,
+    clock_hz: u64,
+    seq: i64,
+    utime: i64,
+) -> hrc::MocapFrame {
+    let bodies: Vec<hrc::RigidBody> = frame
+        .rigid_bodies
+        .iter()
+        .map(|rb| {
+            let streamed = name_of(rb.id).unwrap_or_else(|| format!("rigid_body_{}", rb.id));
+            let [qx, qy, qz, qw] = rb.orientation;
+            let (position_m, quaternion_wxyz) = calibration
+                .to_world(rb.position.map(f64::from), [f64::from(qw), f64::from(qx), f64::from(qy), f64::from(qz)]);
+            hrc::RigidBody {
+                id: rb.id,
+                name: calibration.name(&streamed).to_owned(),
+                position_m,
+                quaternion_wxyz,
+                tracking_valid: rb.tracking_valid(),
+                mean_error_m: rb.mean_error,
+            }
+        })
+        .collect();
+    // Motive's own latency: camera mid-exposure to transmit, on its high-resolution clock.
+    let latency_ms = if clock_hz > 0 && frame.transmit > frame.camera_mid_exposure && frame.camera_mid_exposure > 0 {
+        ((frame.transmit - frame.camera_mid_exposure) as f64 / clock_hz as f64 * 1e3) as f32
+    } else {
+        0.0
+    };
+    hrc::MocapFrame {
+        utime,
+        seq,
+        frame_number: i64::from(frame.frame_number),
+        latency_ms,
+        source: hrc::MocapFrame::SOURCE_NATNET,
+        num_bodies: bodies.len() as i16,
+        bodies,
+    }
+}
+
+/// Runs the bridge until `stop`: connects, publishes frames and its status, reconnects.
+pub fn run(lcm: &Lcm, cfg: &NatNetBridgeConfig, stop: &AtomicBool) -> Result<NatNetBridgeStats, BridgeError> {
+    let bus = |e: hrc_bus::BusError| BridgeError(format!("bus: {e}"));
+    let mut health = Health::new(NAME);
+    let mut stats = NatNetBridgeStats::default();
+    let mut seq = 0i64;
+    let publish_status = |health: &mut Health, force: bool| health.publish_status(lcm, force).map_err(bus);
+    while !stop.load(Ordering::Relaxed) {
+        health.set_connection(Connection::Connecting, "");
+        publish_status(&mut health, true)?;
+        let mut client = match NatNetClient::connect(cfg.client.clone()) {
+            Ok(c) => c,
+            Err(e) => {
+                health.set_connection(Connection::Disconnected, &e.to_string());
+                publish_status(&mut health, true)?;
+                let until = Instant::now() + cfg.retry;
+                while !stop.load(Ordering::Relaxed) && Instant::now() < until {
+                    std::thread::sleep(Duration::from_millis(20));
+                    publish_status(&mut health, false)?;
+                }
+                continue;
+            }
+        };
+        stats.connects += 1;
+        let info = client.server_info().clone();
+        health.set_connection(Connection::Connected, "");
+        health.set_forwarding(true, "");
+        eprintln!(
+            "{NAME}: {} {} streaming NatNet {} ({})",
+            info.app_name,
+            info.app_version,
+            client.version(),
+            if client.is_multicast() { "multicast" } else { "unicast" }
+        );
+        let mut seen_errors = [0u64; ErrorKind::COUNT];
+        let mut last_frame = Instant::now();
+        let lost = loop {
+            if stop.load(Ordering::Relaxed) {
+                break None;
+            }
+            let got = client.recv_frame(Duration::from_millis(50));
+            let now = Instant::now();
+            // Decode errors the client counted since the last look.
+            let counted = client.stats().decode_errors_by_kind;
+            for k in ErrorKind::ALL {
+                let new = counted[k.index()].saturating_sub(seen_errors[k.index()]);
+                for _ in 0..new {
+                    health.decode_error(k.as_str(), "a packet from the server did not decode; it was dropped");
+                }
+                stats.decode_errors += new;
+            }
+            seen_errors = counted;
+            match got {
+                Ok(Some(frame)) => {
+                    last_frame = now;
+                    seq += 1;
+                    let msg = to_mocap(
+                        &frame,
+                        |id| client.rigid_body_name(id).map(str::to_owned),
+                        &cfg.calibration,
+                        info.high_res_clock_frequency,
+                        seq,
+                        now_utime(),
+                    );
+                    lcm.publish(channels::MOCAP, &msg).map_err(bus)?;
+                    health.sample(now);
+                    stats.frames += 1;
+                }
+                Ok(None) => {}
+                Err(e) => break Some(e.to_string()),
+            }
+            if now.duration_since(last_frame).as_secs_f64() > SILENCE_S {
+                break Some(format!("no frame for {SILENCE_S} s"));
+            }
+            publish_status(&mut health, false)?;
+        };
+        drop(client);
+        match lost {
+            Some(why) => health.set_connection(Connection::Disconnected, &why),
+            None => health.set_connection(Connection::Disconnected, "stopped"),
+        }
+        publish_status(&mut health, true)?;
+    }
+    Ok(stats)
+}

@@ -1,0 +1,251 @@
+//! The simulated robot's RTDE face: what a UR10e controller serves on ports 30004 (RTDE)
+//! and 30003 (program upload), fed from the MuJoCo plant every control period, so that
+//! RTDE clients — the UR bridge, ur_rtde, a user's own — can be run against the twin as
+//! against a robot.
+//!
+//! The plant calls [`SimRtdeRobot::step`] every 2 ms with what the robot measures; it
+//! publishes the output sample and runs the bridge's `speedj` program
+//! (`hrc_rtde::script::ScriptEmulator`) on the input registers, which gives the joint
+//! velocity the arm must follow. Only the bridge's own program (the text of
+//! `hrc_rtde::script::program` for [`crate::ur::script_config`]) is run: any other upload
+//! is logged and leaves the program stopped, as the emulator cannot run URScript. The
+//! robot is always powered, running and in normal safety mode unless a test says
+//! otherwise ([`SimRtdeRobot::set_safety_mode`]).
+
+use std::io::Read;
+use std::net::{SocketAddr, TcpListener};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::{Duration, Instant};
+
+use hrc_rtde::script::{self, Motion, ScriptConfig, ScriptEmulator};
+use hrc_rtde::server::{OutputSample, RtdeServer, ServerConfig, codes};
+
+/// What the robot measures in one control period (base frame).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotSample {
+    /// Controller time, s.
+    pub time_s: f64,
+    /// Joint positions, rad.
+    pub q_rad: [f64; 6],
+    /// Joint velocities, rad/s.
+    pub qd_radps: [f64; 6],
+    /// Tool pose: m, rotation vector rad.
+    pub tcp_pose_base: [f64; 6],
+}
+
+/// What the program tells the arm to do this period.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ArmCommand {
+    /// Follow these joint velocities (rad/s) for `valid_s`.
+    Velocity {
+        /// Joint velocities, rad/s.
+        qd_radps: [f64; 6],
+        /// How long the command holds, s.
+        valid_s: f64,
+    },
+    /// Stop (the program holds, stopped, or is not running).
+    Stop,
+}
+
+/// Uploads and the RTDE server of the simulated controller.
+pub struct SimRtdeRobot {
+    server: RtdeServer,
+    script_addr: Option<SocketAddr>,
+    uploads: Arc<Mutex<Vec<String>>>,
+    listener_stop: Arc<AtomicBool>,
+    listener: Option<std::thread::JoinHandle<()>>,
+    program: String,
+    config: ScriptConfig,
+    emulator: Option<ScriptEmulator>,
+    apply_commands: bool,
+    safety_mode: i32,
+    sample: OutputSample,
+    last_tcp: Option<(f64, [f64; 6])>,
+}
+
+impl std::fmt::Debug for SimRtdeRobot {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SimRtdeRobot")
+            .field("rtde", &self.server.local_addr())
+            .field("script", &self.script_addr)
+            .finish()
+    }
+}
+
+/// The simulated controller could not start.
+#[derive(Debug)]
+pub struct SimRobotError(pub String);
+
+impl std::fmt::Display for SimRobotError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for SimRobotError {}
+
+/// Largest program accepted on the script port, bytes.
+const MAX_PROGRAM: u64 = 1 << 20;
+
+impl SimRtdeRobot {
+    /// Serves RTDE on `rtde_addr` and, if `script_addr` is given, accepts programs there.
+    /// With `apply_commands` false the robot only reports (uploads are refused): another
+    /// source commands the plant.
+    pub fn bind(
+        rtde_addr: &str,
+        script_addr: Option<&str>,
+        apply_commands: bool,
+    ) -> Result<SimRtdeRobot, SimRobotError> {
+        let server = RtdeServer::bind_with(rtde_addr, ServerConfig::default())
+            .map_err(|e| SimRobotError(format!("RTDE server: {e}")))?;
+        let uploads = Arc::new(Mutex::new(Vec::new()));
+        let listener_stop = Arc::new(AtomicBool::new(false));
+        let (script_addr, listener) = match script_addr {
+            None => (None, None),
+            Some(a) => {
+                let l = TcpListener::bind(a).map_err(|e| SimRobotError(format!("script port {a}: {e}")))?;
+                let addr = l.local_addr().map_err(|e| SimRobotError(format!("script port {a}: {e}")))?;
+                l.set_nonblocking(true).map_err(|e| SimRobotError(format!("script port {a}: {e}")))?;
+                let (uploads, stop) = (uploads.clone(), listener_stop.clone());
+                (Some(addr), Some(std::thread::spawn(move || accept_programs(&l, &uploads, &stop))))
+            }
+        };
+        let config = crate::ur::script_config();
+        let program = script::program(&config).map_err(|e| SimRobotError(format!("program: {e}")))?;
+        let sample = OutputSample {
+            robot_mode: codes::ROBOT_MODE_RUNNING,
+            safety_mode: codes::SAFETY_MODE_NORMAL,
+            safety_status: codes::SAFETY_MODE_NORMAL,
+            runtime_state: codes::RUNTIME_STATE_STOPPED,
+            speed_scaling: 1.0,
+            target_speed_fraction: 1.0,
+            ..OutputSample::default()
+        };
+        Ok(SimRtdeRobot {
+            server,
+            script_addr,
+            uploads,
+            listener_stop,
+            listener,
+            program,
+            config,
+            emulator: None,
+            apply_commands,
+            safety_mode: codes::SAFETY_MODE_NORMAL,
+            sample,
+            last_tcp: None,
+        })
+    }
+
+    /// The RTDE address served.
+    pub fn rtde_addr(&self) -> SocketAddr {
+        self.server.local_addr()
+    }
+
+    /// The program upload address, if served.
+    pub fn script_addr(&self) -> Option<SocketAddr> {
+        self.script_addr
+    }
+
+    /// The server (connections, statistics).
+    pub fn server(&self) -> &RtdeServer {
+        &self.server
+    }
+
+    /// Puts the robot in another safety mode (a protective stop, …): the program stops
+    /// moving the arm as the controller's safety system would; normal again resumes.
+    pub fn set_safety_mode(&mut self, mode: i32) {
+        self.safety_mode = mode;
+    }
+
+    /// One control period at `now`: publishes `m`, runs the program, and says what the arm
+    /// must do.
+    pub fn step(&mut self, m: &RobotSample, now: Instant) -> ArmCommand {
+        let uploaded = std::mem::take(&mut *self.uploads.lock().unwrap_or_else(PoisonError::into_inner));
+        for text in uploaded {
+            if !self.apply_commands {
+                eprintln!("sim robot: a program was uploaded, but this robot is commanded over the bus; ignored");
+            } else if text.trim() == self.program.trim() {
+                match ScriptEmulator::new(self.config, now) {
+                    Ok(e) => {
+                        eprintln!("sim robot: the bridge's speedj program started");
+                        self.emulator = Some(e);
+                    }
+                    Err(e) => eprintln!("sim robot: program not started: {e}"),
+                }
+            } else {
+                eprintln!(
+                    "sim robot: a program of {} bytes was uploaded that is not the bridge's; the simulator \
+                     cannot run URScript, the program is stopped",
+                    text.len()
+                );
+                self.emulator = None;
+            }
+        }
+        let inputs = self.server.inputs();
+        let tick = self.emulator.as_mut().map(|e| e.tick(&inputs, now));
+        if tick.is_some_and(|t| t.stopped.is_some()) {
+            eprintln!("sim robot: the program stopped: {:?}", tick.and_then(|t| t.stopped));
+            self.emulator = None;
+        }
+        let s = &mut self.sample;
+        s.timestamp = m.time_s;
+        s.actual_q = m.q_rad;
+        s.actual_qd = m.qd_radps;
+        s.target_q = m.q_rad;
+        s.target_qd = m.qd_radps;
+        s.actual_tcp_pose = m.tcp_pose_base;
+        s.target_tcp_pose = m.tcp_pose_base;
+        s.actual_tcp_speed = match self.last_tcp {
+            Some((t, p)) if m.time_s > t => std::array::from_fn(|i| (m.tcp_pose_base[i] - p[i]) / (m.time_s - t)),
+            _ => [0.0; 6],
+        };
+        self.last_tcp = Some((m.time_s, m.tcp_pose_base));
+        s.safety_mode = self.safety_mode;
+        s.safety_status = self.safety_mode;
+        s.runtime_state =
+            if self.emulator.is_some() { codes::RUNTIME_STATE_PLAYING } else { codes::RUNTIME_STATE_STOPPED };
+        if let Some(t) = tick {
+            s.output_int_registers[usize::from(script::STATUS_REGISTER)] = t.status;
+            s.output_int_registers[usize::from(script::HEARTBEAT_REGISTER)] = t.heartbeat;
+        }
+        self.server.publish(s);
+        match tick.map(|t| t.motion) {
+            Some(Motion::SpeedJ { qd, .. }) if self.safety_mode == codes::SAFETY_MODE_NORMAL => {
+                ArmCommand::Velocity { qd_radps: qd, valid_s: 2.0 * self.config.speedj_time_s() }
+            }
+            _ => ArmCommand::Stop,
+        }
+    }
+}
+
+impl Drop for SimRtdeRobot {
+    fn drop(&mut self) {
+        self.listener_stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.listener.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+fn accept_programs(listener: &TcpListener, uploads: &Mutex<Vec<String>>, stop: &AtomicBool) {
+    while !stop.load(Ordering::Relaxed) {
+        match listener.accept() {
+            Ok((stream, peer)) => {
+                let _ = stream.set_nonblocking(false);
+                let _ = stream.set_read_timeout(Some(Duration::from_secs(2)));
+                let mut text = String::new();
+                match stream.take(MAX_PROGRAM).read_to_string(&mut text) {
+                    Ok(_) => uploads.lock().unwrap_or_else(PoisonError::into_inner).push(text),
+                    Err(e) => eprintln!("sim robot: reading a program from {peer}: {e}"),
+                }
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => std::thread::sleep(Duration::from_millis(5)),
+            Err(e) => {
+                eprintln!("sim robot: script port: {e}");
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        }
+    }
+}

@@ -1,0 +1,370 @@
+//! The UR10e bridge: RTDE state → `HRC_UR10E_STATE`; `HRC_JOINT_VELOCITY_COMMAND` → the
+//! robot, through the uploaded URScript program that drives `speedj` from input registers
+//! (`hrc_rtde::script`), with the robot's own watchdog; health on `HRC_BRIDGE_STATUS`.
+//!
+//! Per connection: protocol v2, the controller's version (500 Hz from e-Series on, 125 Hz
+//! before), the output recipe [`OUTPUTS`], the input recipe of the program, start, HOLD
+//! streamed at once (the program's watchdog is fed before it runs), then the program is
+//! uploaded. After that every data package is answered by one input package: SPEEDJ with
+//! the newest bus command if [`forwarding`] allows it and the command has not expired
+//! (its `valid_until_utime`), HOLD otherwise. A lost connection is reported and retried;
+//! `NOT_FOUND`/`IN_USE` answers are reported with the field's name.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use hrc_bus::{Lcm, now_utime};
+use hrc_msgs::{channels, hrc};
+use hrc_rtde::Value;
+use hrc_rtde::client::{ClientError, DataPackage, OutputRecipe, Received, RtdeClient};
+use hrc_rtde::script::{self, ScriptConfig, command, status};
+
+use crate::health::{Connection, Health};
+use crate::natnet::BridgeError;
+
+/// The bridge's name on `HRC_BRIDGE_STATUS`.
+pub const NAME: &str = "ur-rtde";
+
+/// The outputs the bridge asks for, in this order.
+pub const OUTPUTS: [&str; 10] = [
+    "timestamp",
+    "actual_q",
+    "actual_qd",
+    "actual_TCP_pose",
+    "actual_TCP_speed",
+    "robot_mode",
+    "safety_mode",
+    "runtime_state",
+    "output_int_register_24",
+    "output_int_register_25",
+];
+
+/// The program's parameters the bridge uploads and the simulated robot emulates: a
+/// watchdog of 50 Hz (the arm stops 20 ms after the last command), `speedj` with t =
+/// 2 ms, the UR10e's wrist speed limit and ur_rtde's acceleration bound.
+pub fn script_config() -> ScriptConfig {
+    ScriptConfig {
+        watchdog_min_hz: 50.0,
+        speedj_periods: 1,
+        max_joint_speed: std::f64::consts::PI,
+        max_joint_acceleration: 40.0,
+        hold_deceleration: 10.0,
+    }
+}
+
+/// Settings of the UR bridge.
+#[derive(Debug, Clone)]
+pub struct UrBridgeConfig {
+    /// The controller's RTDE address (port 30004).
+    pub rtde_addr: String,
+    /// Where the program is uploaded (the realtime port 30003); `None`: the program is
+    /// started otherwise (on the teach pendant) and only checked.
+    pub script_addr: Option<String>,
+    /// The program's parameters.
+    pub script: ScriptConfig,
+    /// Connect and reply timeout.
+    pub timeout: Duration,
+    /// Wait between connection attempts.
+    pub retry: Duration,
+}
+
+/// Counters of a run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct UrBridgeStats {
+    /// States published.
+    pub states: u64,
+    /// Input packages with SPEEDJ sent.
+    pub speedj_sent: u64,
+    /// Input packages with HOLD sent.
+    pub hold_sent: u64,
+    /// Bus commands that had expired when a package was answered.
+    pub expired_commands: u64,
+    /// Connections made.
+    pub connects: u64,
+    /// Text messages from the controller.
+    pub text_messages: u64,
+}
+
+/// Whether commands may go to the robot: running, safety normal, the program playing
+/// and ready or moving. `Err` says why not.
+pub fn forwarding(robot_mode: i32, safety_mode: i32, runtime_state: u32, program_status: i32) -> Result<(), String> {
+    if robot_mode != i32::from(hrc::Ur10eState::ROBOT_MODE_RUNNING) {
+        return Err(format!("robot mode {robot_mode} ({})", robot_mode_name(robot_mode)));
+    }
+    if safety_mode != i32::from(hrc::Ur10eState::SAFETY_MODE_NORMAL) {
+        return Err(format!("safety mode {safety_mode} ({})", safety_mode_name(safety_mode)));
+    }
+    if runtime_state != hrc::Ur10eState::RUNTIME_PLAYING as u32 {
+        return Err(format!("program not running (runtime state {runtime_state})"));
+    }
+    match program_status {
+        status::READY | status::MOVING => Ok(()),
+        status::WAITING => Err("the program waits for its first HOLD".into()),
+        status::FAULT => Err("the program stopped on a fault".into()),
+        s => Err(format!("the program reports status {s}")),
+    }
+}
+
+fn robot_mode_name(m: i32) -> &'static str {
+    match m {
+        -1 => "no controller",
+        0 => "disconnected",
+        1 => "confirm safety",
+        2 => "booting",
+        3 => "power off",
+        4 => "power on",
+        5 => "idle",
+        6 => "backdrive",
+        7 => "running",
+        8 => "updating firmware",
+        _ => "unknown",
+    }
+}
+
+fn safety_mode_name(m: i32) -> &'static str {
+    match m {
+        1 => "normal",
+        2 => "reduced",
+        3 => "protective stop",
+        4 => "recovery",
+        5 => "safeguard stop",
+        6 => "system emergency stop",
+        7 => "robot emergency stop",
+        8 => "violation",
+        9 => "fault",
+        _ => "other",
+    }
+}
+
+/// One output package as the bus's robot state, with the program's status.
+struct Sample {
+    state: hrc::Ur10eState,
+    robot_mode: i32,
+    safety_mode: i32,
+    runtime_state: u32,
+    program_status: i32,
+}
+
+fn decode(outputs: &OutputRecipe, pkg: &DataPackage) -> Result<Sample, String> {
+    let v6 = |name: &str| match outputs.value(pkg, name) {
+        Some(Value::Vector6d(v)) => Ok(*v),
+        other => Err(format!("{name}: expected VECTOR6D, got {other:?}")),
+    };
+    let i32v = |name: &str| match outputs.value(pkg, name) {
+        Some(Value::Int32(v)) => Ok(*v),
+        other => Err(format!("{name}: expected INT32, got {other:?}")),
+    };
+    let timestamp = match outputs.value(pkg, "timestamp") {
+        Some(Value::Double(t)) => *t,
+        other => return Err(format!("timestamp: expected DOUBLE, got {other:?}")),
+    };
+    let runtime_state = match outputs.value(pkg, "runtime_state") {
+        Some(Value::Uint32(v)) => *v,
+        other => return Err(format!("runtime_state: expected UINT32, got {other:?}")),
+    };
+    let (robot_mode, safety_mode) = (i32v("robot_mode")?, i32v("safety_mode")?);
+    let state = hrc::Ur10eState {
+        q_rad: v6("actual_q")?,
+        qd_radps: v6("actual_qd")?,
+        tcp_pose_base: v6("actual_TCP_pose")?,
+        tcp_speed_base: v6("actual_TCP_speed")?,
+        controller_time_s: timestamp,
+        robot_mode: robot_mode.clamp(-128, 127) as i8,
+        safety_mode: safety_mode.clamp(-128, 127) as i8,
+        runtime_state: runtime_state.min(127) as i8,
+        source: hrc::Ur10eState::SOURCE_RTDE,
+        ..Default::default()
+    };
+    Ok(Sample { state, robot_mode, safety_mode, runtime_state, program_status: i32v("output_int_register_24")? })
+}
+
+fn inputs(code: i32, qd: [f64; 6], acceleration: f64) -> [Value; 8] {
+    [
+        Value::Int32(code),
+        Value::Double(qd[0]),
+        Value::Double(qd[1]),
+        Value::Double(qd[2]),
+        Value::Double(qd[3]),
+        Value::Double(qd[4]),
+        Value::Double(qd[5]),
+        Value::Double(acceleration),
+    ]
+}
+
+/// Runs the bridge until `stop`.
+pub fn run(lcm: &Lcm, cfg: &UrBridgeConfig, stop: &AtomicBool) -> Result<UrBridgeStats, BridgeError> {
+    let bus = |e: hrc_bus::BusError| BridgeError(format!("bus: {e}"));
+    let commands = lcm.subscribe::<hrc::JointVelocityCommand>(channels::JOINT_VELOCITY_COMMAND, 64).map_err(bus)?;
+    // Commands are dispatched on a thread of their own: the RTDE loop must answer every
+    // package within the program's watchdog and never waits for the bus.
+    let _dispatcher = lcm.spawn_dispatcher();
+    let program = script::program(&cfg.script).map_err(|e| BridgeError(format!("program: {e}")))?;
+    let mut health = Health::new(NAME);
+    let mut stats = UrBridgeStats::default();
+    let mut seq = 0i64;
+    let mut newest: Option<hrc::JointVelocityCommand> = None;
+    let publish_status = |health: &mut Health, force: bool| health.publish_status(lcm, force).map_err(bus);
+    while !stop.load(Ordering::Relaxed) {
+        health.set_connection(Connection::Connecting, "");
+        publish_status(&mut health, true)?;
+        let result = session(lcm, cfg, &program, &commands, &mut health, &mut stats, &mut seq, &mut newest, stop);
+        let why = match result {
+            Ok(()) => "stopped".to_owned(),
+            Err(SessionEnd::Bus(e)) => return Err(e),
+            Err(SessionEnd::Device(why)) => why,
+        };
+        health.set_connection(Connection::Disconnected, &why);
+        publish_status(&mut health, true)?;
+        let until = Instant::now() + cfg.retry;
+        while !stop.load(Ordering::Relaxed) && Instant::now() < until {
+            std::thread::sleep(Duration::from_millis(10));
+            // Commands that arrive while disconnected are dropped, never replayed.
+            while commands.try_recv().is_some() {}
+            publish_status(&mut health, false)?;
+        }
+        newest = None;
+    }
+    Ok(stats)
+}
+
+enum SessionEnd {
+    Bus(BridgeError),
+    Device(String),
+}
+
+impl From<ClientError> for SessionEnd {
+    fn from(e: ClientError) -> Self {
+        SessionEnd::Device(match e {
+            ClientError::NotFound(name) => format!("the controller does not know the field {name} (NOT_FOUND)"),
+            ClientError::InUse(name) => {
+                format!("the field {name} is in use by another client or a fieldbus (IN_USE)")
+            }
+            e => e.to_string(),
+        })
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn session(
+    lcm: &Lcm,
+    cfg: &UrBridgeConfig,
+    program: &str,
+    commands: &hrc_bus::Subscription<hrc::JointVelocityCommand>,
+    health: &mut Health,
+    stats: &mut UrBridgeStats,
+    seq: &mut i64,
+    newest: &mut Option<hrc::JointVelocityCommand>,
+    stop: &AtomicBool,
+) -> Result<(), SessionEnd> {
+    let mut client = RtdeClient::connect(cfg.rtde_addr.as_str(), cfg.timeout)?;
+    let version = client.controller_version()?;
+    let hz = if version.major >= 5 { 500.0 } else { 125.0 };
+    let outputs = client.setup_outputs(hz, &OUTPUTS)?;
+    let input = client.setup_inputs(&script::INPUT_RECIPE)?;
+    client.start()?;
+    let accel = cfg.script.max_joint_acceleration;
+    client.send(&input, &inputs(command::HOLD, [0.0; 6], accel))?;
+    if let Some(addr) = &cfg.script_addr {
+        script::upload_script(addr.as_str(), program, cfg.timeout)
+            .map_err(|e| SessionEnd::Device(format!("uploading the program to {addr}: {e}")))?;
+    }
+    stats.connects += 1;
+    health.set_connection(Connection::Connected, "");
+    eprintln!(
+        "{NAME}: controller {}.{}.{}, RTDE v2 at {hz} Hz{}",
+        version.major,
+        version.minor,
+        version.bugfix,
+        if cfg.script_addr.is_some() { ", program uploaded" } else { "" }
+    );
+    let bus = |e: hrc_bus::BusError| SessionEnd::Bus(BridgeError(format!("bus: {e}")));
+    while !stop.load(Ordering::Relaxed) {
+        health.publish_status(lcm, false).map_err(bus)?;
+        let received = client.recv(cfg.timeout)?;
+        let pkg = match received {
+            Received::Data(pkg) => pkg,
+            Received::Text(t) => {
+                stats.text_messages += 1;
+                eprintln!("{NAME}: controller says ({:?}, {}): {}", t.level, t.source, t.message);
+                continue;
+            }
+        };
+        let at = Instant::now();
+        let sample = match decode(&outputs, &pkg) {
+            Ok(s) => s,
+            Err(e) => {
+                health.decode_error("unexpected value type", &e);
+                continue;
+            }
+        };
+        let mut state = sample.state;
+        *seq += 1;
+        state.seq = *seq;
+        state.utime = now_utime();
+        lcm.publish(channels::UR10E_STATE, &state).map_err(bus)?;
+        health.sample(at);
+        stats.states += 1;
+        let allowed = forwarding(sample.robot_mode, sample.safety_mode, sample.runtime_state, sample.program_status);
+        match &allowed {
+            Ok(()) => health.set_forwarding(true, ""),
+            Err(why) => health.set_forwarding(false, why),
+        }
+        while let Some(c) = commands.try_recv() {
+            if let Ok(c) = c {
+                *newest = Some(c.msg);
+            }
+        }
+        let now = now_utime();
+        let cmd = match newest {
+            Some(c) if allowed.is_ok() && c.valid_until_utime >= now => Some(c),
+            Some(c) if c.valid_until_utime < now => {
+                stats.expired_commands += 1;
+                *newest = None;
+                None
+            }
+            _ => None,
+        };
+        match cmd {
+            Some(c) => {
+                let a =
+                    if c.accel_radps2.is_finite() && c.accel_radps2 > 0.0 { c.accel_radps2.min(accel) } else { accel };
+                client.send(&input, &inputs(command::SPEEDJ, c.qd_radps, a))?;
+                stats.speedj_sent += 1;
+            }
+            None => {
+                client.send(&input, &inputs(command::HOLD, [0.0; 6], accel))?;
+                stats.hold_sent += 1;
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_a_running_robot_in_normal_safety_with_the_program_ready_gets_commands() {
+        let (running, normal, playing) = (7, 1, 2);
+        assert_eq!(forwarding(running, normal, playing, status::READY), Ok(()));
+        assert_eq!(forwarding(running, normal, playing, status::MOVING), Ok(()));
+        for (mode, word) in [(5, "idle"), (3, "power off"), (6, "backdrive"), (-1, "no controller")] {
+            let e = forwarding(mode, normal, playing, status::READY).expect_err("not running");
+            assert!(e.contains(word), "{e}");
+        }
+        for (mode, word) in [(2, "reduced"), (3, "protective stop"), (5, "safeguard stop"), (7, "robot emergency stop")]
+        {
+            let e = forwarding(running, mode, playing, status::READY).expect_err("not normal");
+            assert!(e.contains(word), "{e}");
+        }
+        for state in [0, 1, 3, 4, 5] {
+            assert!(forwarding(running, normal, state, status::READY).is_err(), "runtime state {state}");
+        }
+        for (st, word) in [(status::WAITING, "first HOLD"), (status::FAULT, "fault"), (status::NOT_RUNNING, "status 0")]
+        {
+            let e = forwarding(running, normal, playing, st).expect_err("program not ready");
+            assert!(e.contains(word), "{e}");
+        }
+    }
+}
