@@ -2,7 +2,8 @@
 
 use std::net::Ipv4Addr;
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::{Context, bail};
@@ -94,6 +95,20 @@ pub struct NatNetArgs {
     retry: f64,
 }
 
+/// A flag that Ctrl-C (SIGINT) sets, so that a bridge ends with a final status (the
+/// controller learns at once instead of after its timeout) and its counters.
+fn stop_on_ctrl_c() -> anyhow::Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    std::thread::spawn(move || {
+        if rt.block_on(tokio::signal::ctrl_c()).is_ok() {
+            flag.store(true, Ordering::Relaxed);
+        }
+    });
+    Ok(stop)
+}
+
 pub fn run(lcm_url: Option<&str>, cmd: &BridgeCommand) -> anyhow::Result<()> {
     match cmd {
         BridgeCommand::Natnet(args) => run_natnet(lcm_url, args),
@@ -130,7 +145,7 @@ fn run_ur(lcm_url: Option<&str>, args: &UrArgs) -> anyhow::Result<()> {
         hrc_msgs::channels::JOINT_VELOCITY_COMMAND,
         hrc_msgs::channels::BRIDGE_STATUS
     );
-    let stop = AtomicBool::new(false);
+    let stop = stop_on_ctrl_c()?;
     let stats = hrc_bridge::ur::run(&lcm, &cfg, &stop)?;
     eprintln!("ur bridge stopped: {stats:?}");
     Ok(())
@@ -175,7 +190,7 @@ fn run_natnet(lcm_url: Option<&str>, args: &NatNetArgs) -> anyhow::Result<()> {
         hrc_msgs::channels::MOCAP,
         hrc_msgs::channels::BRIDGE_STATUS
     );
-    let stop = AtomicBool::new(false);
+    let stop = stop_on_ctrl_c()?;
     let stats = hrc_bridge::natnet::run(&lcm, &cfg, &stop)?;
     eprintln!("natnet bridge stopped: {stats:?}");
     Ok(())

@@ -25,6 +25,8 @@ struct Shared {
     /// Cut the RTDE connection for this long, once (ms; 0: no cut pending).
     cut_ms: AtomicI32,
     safety_mode: AtomicI32,
+    /// The command code the bridge last wrote (input_int_register_24).
+    command_code: AtomicI32,
     stop: AtomicBool,
 }
 
@@ -56,6 +58,8 @@ fn spawn_robot(shared: Arc<Shared>) -> (thread::JoinHandle<()>, String, String) 
             *shared.q.lock().expect("lock") = s.q_rad;
             if let Some(r) = robot.as_mut() {
                 r.set_safety_mode(shared.safety_mode.load(Ordering::Relaxed));
+                let code = r.server().inputs().int_registers[usize::from(hrc_rtde::script::COMMAND_REGISTER)];
+                shared.command_code.store(code, Ordering::Relaxed);
                 let m = RobotSample {
                     time_s: s.time_s,
                     q_rad: s.q_rad,
@@ -126,6 +130,7 @@ fn the_bridge_drives_the_simulated_robot_over_rtde() {
         q: Mutex::new(HOME),
         cut_ms: AtomicI32::new(0),
         safety_mode: AtomicI32::new(1),
+        command_code: AtomicI32::new(-1),
         stop: AtomicBool::new(false),
     });
     let (robot, rtde, script) = spawn_robot(shared.clone());
@@ -196,12 +201,23 @@ fn the_bridge_drives_the_simulated_robot_over_rtde() {
     // Expired commands are never forwarded.
     let moved = drive(&lcm, &shared, Duration::from_millis(300), || command(0.2, -1));
     assert!(moved.abs() < 0.005, "expired commands moved the arm by {moved} rad");
+    // Nor a command valid for longer than 0.1 s, nor one that is not a number; the
+    // program keeps running (a NaN would have made it fault).
+    let moved = drive(&lcm, &shared, Duration::from_millis(300), || command(0.2, 5_000_000));
+    assert!(moved.abs() < 0.005, "a 5 s validity window moved the arm by {moved} rad");
+    let moved = drive(&lcm, &shared, Duration::from_millis(300), || command(f64::NAN, 10_000));
+    assert!(moved.abs() < 0.005, "NaN moved the arm by {moved} rad");
+    assert_eq!(shared.command_code.load(Ordering::Relaxed), hrc_rtde::script::command::HOLD);
+    let moved = drive(&lcm, &shared, Duration::from_millis(300), || command(0.2, 10_000));
+    assert!(moved > 0.03, "the program still runs: moved {moved} rad");
     // A protective stop stops forwarding, says why, and the arm does not move.
     shared.safety_mode.store(PROTECTIVE_STOP, Ordering::Relaxed);
     let s = wait_status(&statuses, Duration::from_secs(5), |s| !s.forwarding).expect("not forwarding");
     assert!(s.detail.contains("protective stop"), "{}", s.detail);
     let moved = drive(&lcm, &shared, Duration::from_millis(300), || command(0.2, 10_000));
     assert!(moved.abs() < 0.005, "moved {moved} rad in a protective stop");
+    // The bridge itself holds (not only the robot's safety system).
+    assert_eq!(shared.command_code.load(Ordering::Relaxed), hrc_rtde::script::command::HOLD);
     shared.safety_mode.store(1, Ordering::Relaxed);
     wait_status(&statuses, Duration::from_secs(5), |s| s.forwarding).expect("forwarding again");
 
@@ -232,8 +248,17 @@ fn the_bridge_drives_the_simulated_robot_over_rtde() {
     let s = wait_status(&statuses, Duration::from_secs(5), |s| s.connection != hrc::BridgeStatus::CONNECTION_CONNECTED)
         .expect("a status that is not connected");
     assert!(!s.forwarding);
+    // Commands sent while cut off (long-lived ones too) are not replayed afterwards.
+    for _ in 0..50 {
+        lcm.publish(channels::JOINT_VELOCITY_COMMAND, &command(0.2, 5_000_000)).expect("publish");
+        thread::sleep(Duration::from_millis(2));
+    }
     let back = wait_status(&statuses, Duration::from_secs(10), |s| s.forwarding).expect("forwarding after the cut");
     let resumed_after = cut_at.elapsed();
+    let q_back = q_at(&shared);
+    thread::sleep(Duration::from_millis(300));
+    let replayed = q_at(&shared) - q_back;
+    assert!(replayed.abs() < 0.005, "after reconnecting the arm moved {replayed} rad without a new command");
     assert!(during.abs() < 0.01, "the arm moved {during} rad while cut off (it must stop at once)");
     let moved = drive(&lcm, &shared, Duration::from_millis(500), || command(0.2, 10_000));
     assert!(moved > 0.06, "after reconnecting the arm moved {moved} rad");
@@ -258,4 +283,6 @@ fn the_bridge_drives_the_simulated_robot_over_rtde() {
     assert!(stats.connects >= 2, "{stats:?}");
     assert!(stats.speedj_sent > 500 && stats.hold_sent > 100, "{stats:?}");
     assert!(stats.expired_commands > 0, "{stats:?}");
+    assert!(stats.refused_commands > 100, "5 s windows and NaN refused: {stats:?}");
+    assert!(stats.uploads >= 2, "{stats:?}");
 }

@@ -73,6 +73,8 @@ impl Health {
             } else {
                 eprintln!("{}: {what}: {detail}", self.name);
             }
+            // A change is reported at the next chance, not at the next period.
+            self.next_status = Instant::now();
         }
         self.connection = c;
         detail.clone_into(&mut self.detail);
@@ -90,6 +92,7 @@ impl Health {
     /// alive; NatNet: always once connected, it has no commands).
     pub fn set_forwarding(&mut self, forwarding: bool, detail: &str) {
         if forwarding != self.forwarding {
+            self.next_status = Instant::now();
             if forwarding {
                 eprintln!("{}: forwarding commands", self.name);
             } else {

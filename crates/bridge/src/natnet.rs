@@ -76,12 +76,16 @@ pub fn to_mocap(
             let [qx, qy, qz, qw] = rb.orientation;
             let (position_m, quaternion_wxyz) = calibration
                 .to_world(rb.position.map(f64::from), [f64::from(qw), f64::from(qx), f64::from(qy), f64::from(qz)]);
+            // A pose that is not a number or not a rotation is not tracked, whatever the
+            // flag says.
+            let norm = rb.orientation.iter().map(|v| f64::from(*v).powi(2)).sum::<f64>().sqrt();
+            let sane = rb.position.iter().all(|v| v.is_finite()) && (0.5..2.0).contains(&norm);
             hrc::RigidBody {
                 id: rb.id,
                 name: calibration.name(&streamed).to_owned(),
                 position_m,
                 quaternion_wxyz,
-                tracking_valid: rb.tracking_valid(),
+                tracking_valid: rb.tracking_valid() && sane,
                 mean_error_m: rb.mean_error,
             }
         })

@@ -198,7 +198,7 @@ impl SimRtdeRobot {
         s.actual_tcp_pose = m.tcp_pose_base;
         s.target_tcp_pose = m.tcp_pose_base;
         s.actual_tcp_speed = match self.last_tcp {
-            Some((t, p)) if m.time_s > t => std::array::from_fn(|i| (m.tcp_pose_base[i] - p[i]) / (m.time_s - t)),
+            Some((t, p)) if m.time_s > t => tcp_twist(&p, &m.tcp_pose_base, m.time_s - t),
             _ => [0.0; 6],
         };
         self.last_tcp = Some((m.time_s, m.tcp_pose_base));
@@ -218,6 +218,17 @@ impl SimRtdeRobot {
             _ => ArmCommand::Stop,
         }
     }
+}
+
+/// The twin between two poses (m, rotation vector) `dt` apart: linear velocity, then the
+/// angular velocity in the base frame (from the relative rotation, not the difference of
+/// rotation vectors, which jumps where they wrap).
+fn tcp_twist(from: &[f64; 6], to: &[f64; 6], dt: f64) -> [f64; 6] {
+    use nalgebra::{Rotation3, Vector3};
+    let r0 = Rotation3::new(Vector3::new(from[3], from[4], from[5]));
+    let r1 = Rotation3::new(Vector3::new(to[3], to[4], to[5]));
+    let w = (r1 * r0.inverse()).scaled_axis() / dt;
+    [(to[0] - from[0]) / dt, (to[1] - from[1]) / dt, (to[2] - from[2]) / dt, w.x, w.y, w.z]
 }
 
 impl Drop for SimRtdeRobot {
@@ -247,5 +258,23 @@ fn accept_programs(listener: &TcpListener, uploads: &Mutex<Vec<String>>, stop: &
                 std::thread::sleep(Duration::from_millis(50));
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tcp_twist;
+
+    #[test]
+    fn the_twist_is_the_angular_velocity_even_across_the_wrap() {
+        // 0.01 rad about z in 2 ms, from just below π to just above it (where the rotation
+        // vector flips sign).
+        let pi = std::f64::consts::PI;
+        let a = [0.0, 0.0, 0.0, 0.0, 0.0, pi - 0.005];
+        let b = [0.001, 0.0, 0.0, 0.0, 0.0, -(pi - 0.005)];
+        let w = tcp_twist(&a, &b, 0.002);
+        assert!((w[0] - 0.5).abs() < 1e-9);
+        assert!((w[5] - 5.0).abs() < 1e-6, "{w:?}");
+        assert!(w[3].abs() < 1e-9 && w[4].abs() < 1e-9);
     }
 }

@@ -83,7 +83,33 @@ pub struct UrBridgeStats {
     pub connects: u64,
     /// Text messages from the controller.
     pub text_messages: u64,
+    /// Output packages skipped because a newer one had already arrived (a backlog after
+    /// a stall is never published as fresh state).
+    pub stale_skipped: u64,
+    /// Bus commands refused: a non-finite velocity, a validity window longer than
+    /// [`MAX_VALIDITY_S`], or sent before this connection existed.
+    pub refused_commands: u64,
+    /// Program uploads (the first of each connection, and again after the program
+    /// stopped while the robot ran normally).
+    pub uploads: u64,
 }
+
+/// A bus command valid for longer than this is refused, s: the controller's are valid
+/// for 10 ms, and a long window would outlive a lost link or a clock step.
+pub const MAX_VALIDITY_S: f64 = 0.1;
+
+/// The UR10e's joint speed limits, base to wrist 3, rad/s (120 °/s for base and
+/// shoulder, 180 °/s for the elbow and wrists); the bridge clamps every command to them.
+pub const UR10E_MAX_SPEED_RADPS: [f64; 6] = [BASE_SPEED, BASE_SPEED, PI, PI, PI, PI];
+const BASE_SPEED: f64 = 2.0 * PI / 3.0;
+const PI: f64 = std::f64::consts::PI;
+
+/// The program's heartbeat must advance within this many output packages (40 ms at
+/// 500 Hz), or commands stop: a status register keeps its last value after a program ends.
+pub const HEARTBEAT_PACKAGES: u32 = 20;
+
+/// Wait between uploads of a program that stopped while the robot ran normally, s.
+pub const REUPLOAD_INTERVAL_S: f64 = 2.0;
 
 /// Whether commands may go to the robot: running, safety normal, the program playing
 /// and ready or moving. `Err` says why not.
@@ -94,8 +120,14 @@ pub fn forwarding(robot_mode: i32, safety_mode: i32, runtime_state: u32, program
     if safety_mode != i32::from(hrc::Ur10eState::SAFETY_MODE_NORMAL) {
         return Err(format!("safety mode {safety_mode} ({})", safety_mode_name(safety_mode)));
     }
+    if program_status == status::FAULT {
+        return Err("the program stopped on a fault (a bad command); it is uploaded again".into());
+    }
     if runtime_state != hrc::Ur10eState::RUNTIME_PLAYING as u32 {
-        return Err(format!("program not running (runtime state {runtime_state})"));
+        return Err(format!(
+            "program not running (runtime state {runtime_state}); the bridge uploads it again, or start it on the \
+             teach pendant with --no-upload; the robot must be in remote control"
+        ));
     }
     match program_status {
         status::READY | status::MOVING => Ok(()),
@@ -143,6 +175,7 @@ struct Sample {
     safety_mode: i32,
     runtime_state: u32,
     program_status: i32,
+    heartbeat: i32,
 }
 
 fn decode(outputs: &OutputRecipe, pkg: &DataPackage) -> Result<Sample, String> {
@@ -175,7 +208,14 @@ fn decode(outputs: &OutputRecipe, pkg: &DataPackage) -> Result<Sample, String> {
         source: hrc::Ur10eState::SOURCE_RTDE,
         ..Default::default()
     };
-    Ok(Sample { state, robot_mode, safety_mode, runtime_state, program_status: i32v("output_int_register_24")? })
+    Ok(Sample {
+        state,
+        robot_mode,
+        safety_mode,
+        runtime_state,
+        program_status: i32v("output_int_register_24")?,
+        heartbeat: i32v("output_int_register_25")?,
+    })
 }
 
 fn inputs(code: i32, qd: [f64; 6], acceleration: f64) -> [Value; 8] {
@@ -264,31 +304,50 @@ fn session(
     client.start()?;
     let accel = cfg.script.max_joint_acceleration;
     client.send(&input, &inputs(command::HOLD, [0.0; 6], accel))?;
+    let mut last_upload: Option<Instant> = None;
     if let Some(addr) = &cfg.script_addr {
-        script::upload_script(addr.as_str(), program, cfg.timeout)
-            .map_err(|e| SessionEnd::Device(format!("uploading the program to {addr}: {e}")))?;
+        upload(addr, program, cfg.timeout)?;
+        last_upload = Some(Instant::now());
+        stats.uploads += 1;
     }
     stats.connects += 1;
+    // Nothing sent before this connection existed is ever forwarded.
+    let connected_utime = now_utime();
+    while commands.try_recv().is_some() {}
+    *newest = None;
     health.set_connection(Connection::Connected, "");
     eprintln!(
         "{NAME}: controller {}.{}.{}, RTDE v2 at {hz} Hz{}",
         version.major,
         version.minor,
         version.bugfix,
-        if cfg.script_addr.is_some() { ", program uploaded" } else { "" }
+        if cfg.script_addr.is_some() { ", program sent to the robot" } else { "" }
     );
     let bus = |e: hrc_bus::BusError| SessionEnd::Bus(BridgeError(format!("bus: {e}")));
+    let log_text = |stats: &mut UrBridgeStats, t: hrc_rtde::TextMessage| {
+        stats.text_messages += 1;
+        eprintln!("{NAME}: controller says ({:?}, {}): {}", t.level, t.source, t.message);
+    };
+    let mut heartbeat: Option<(i32, u32)> = None;
     while !stop.load(Ordering::Relaxed) {
         health.publish_status(lcm, false).map_err(bus)?;
-        let received = client.recv(cfg.timeout)?;
-        let pkg = match received {
+        let mut pkg = match client.recv(cfg.timeout)? {
             Received::Data(pkg) => pkg,
             Received::Text(t) => {
-                stats.text_messages += 1;
-                eprintln!("{NAME}: controller says ({:?}, {}): {}", t.level, t.source, t.message);
+                log_text(stats, t);
                 continue;
             }
         };
+        // Catch up with a backlog: only the newest package is the robot's state now.
+        while let Some(r) = client.try_recv()? {
+            match r {
+                Received::Data(p) => {
+                    stats.stale_skipped += 1;
+                    pkg = p;
+                }
+                Received::Text(t) => log_text(stats, t),
+            }
+        }
         let at = Instant::now();
         let sample = match decode(&outputs, &pkg) {
             Ok(s) => s,
@@ -304,14 +363,48 @@ fn session(
         lcm.publish(channels::UR10E_STATE, &state).map_err(bus)?;
         health.sample(at);
         stats.states += 1;
-        let allowed = forwarding(sample.robot_mode, sample.safety_mode, sample.runtime_state, sample.program_status);
+        // The program's heartbeat must advance.
+        let beats = match heartbeat {
+            Some((h, n)) if h == sample.heartbeat => n + 1,
+            _ => 0,
+        };
+        heartbeat = Some((sample.heartbeat, beats));
+        let mut allowed =
+            forwarding(sample.robot_mode, sample.safety_mode, sample.runtime_state, sample.program_status);
+        if allowed.is_ok() && beats > HEARTBEAT_PACKAGES {
+            allowed = Err(format!("the program's heartbeat stopped ({beats} packages unchanged)"));
+        }
         match &allowed {
             Ok(()) => health.set_forwarding(true, ""),
             Err(why) => health.set_forwarding(false, why),
         }
+        // A program that stopped while the robot runs normally is sent again.
+        let robot_ok = sample.robot_mode == i32::from(hrc::Ur10eState::ROBOT_MODE_RUNNING)
+            && sample.safety_mode == i32::from(hrc::Ur10eState::SAFETY_MODE_NORMAL);
+        if let Some(addr) = &cfg.script_addr
+            && robot_ok
+            && sample.runtime_state != hrc::Ur10eState::RUNTIME_PLAYING as u32
+            && last_upload.is_none_or(|t| t.elapsed().as_secs_f64() >= REUPLOAD_INTERVAL_S)
+        {
+            client.send(&input, &inputs(command::HOLD, [0.0; 6], accel))?;
+            upload(addr, program, cfg.timeout)?;
+            last_upload = Some(Instant::now());
+            stats.uploads += 1;
+            eprintln!("{NAME}: the program had stopped; sent it again");
+        }
         while let Some(c) = commands.try_recv() {
             if let Ok(c) = c {
-                *newest = Some(c.msg);
+                let c = c.msg;
+                let window_s = (c.valid_until_utime - c.utime) as f64 * 1e-6;
+                if c.utime < connected_utime
+                    || window_s > MAX_VALIDITY_S
+                    || !c.qd_radps.iter().all(|v| v.is_finite())
+                {
+                    stats.refused_commands += 1;
+                    *newest = None;
+                } else {
+                    *newest = Some(c);
+                }
             }
         }
         let now = now_utime();
@@ -328,7 +421,9 @@ fn session(
             Some(c) => {
                 let a =
                     if c.accel_radps2.is_finite() && c.accel_radps2 > 0.0 { c.accel_radps2.min(accel) } else { accel };
-                client.send(&input, &inputs(command::SPEEDJ, c.qd_radps, a))?;
+                let qd: [f64; 6] =
+                    std::array::from_fn(|i| c.qd_radps[i].clamp(-UR10E_MAX_SPEED_RADPS[i], UR10E_MAX_SPEED_RADPS[i]));
+                client.send(&input, &inputs(command::SPEEDJ, qd, a))?;
                 stats.speedj_sent += 1;
             }
             None => {
@@ -338,6 +433,11 @@ fn session(
         }
     }
     Ok(())
+}
+
+fn upload(addr: &str, program: &str, timeout: Duration) -> Result<(), SessionEnd> {
+    script::upload_script(addr, program, timeout)
+        .map_err(|e| SessionEnd::Device(format!("uploading the program to {addr}: {e}")))
 }
 
 #[cfg(test)]

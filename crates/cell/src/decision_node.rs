@@ -319,20 +319,7 @@ pub fn phase_code(p: Phase) -> i8 {
 
 /// The phase of a wire code, `None` for a code this build does not know.
 pub fn phase_from_code(code: i8) -> Option<Phase> {
-    [
-        Phase::Start,
-        Phase::Home,
-        Phase::Idle,
-        Phase::Check,
-        Phase::Propose,
-        Phase::Execute,
-        Phase::Paused,
-        Phase::Stopped,
-        Phase::Blocked,
-        Phase::JobEnd,
-    ]
-    .into_iter()
-    .find(|&p| phase_code(p) == code)
+    Phase::ALL.into_iter().find(|&p| phase_code(p) == code)
 }
 
 /// Publishes what the node produced.

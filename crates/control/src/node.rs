@@ -235,6 +235,8 @@ pub struct ControllerNode {
     command: hrc::JointVelocityCommand,
     status: hrc::ControlStatus,
     bridges: Vec<BridgeHealth>,
+    /// Zero was commanded for stale or invalid input since the last QP.
+    held_zero: bool,
 }
 
 /// A hardware bridge's health as its last status showed it.
@@ -302,6 +304,7 @@ impl ControllerNode {
             command: hrc::JointVelocityCommand::default(),
             status,
             bridges: Vec::with_capacity(MAX_BRIDGES),
+            held_zero: false,
         })
     }
 
@@ -383,7 +386,7 @@ impl ControllerNode {
         } else if !self.status.message.is_empty() {
             self.status.message.clear();
         }
-        let Some((state_seq, state_utime, q, _qd)) = self.state else {
+        let Some((state_seq, state_utime, q, qd)) = self.state else {
             flags |= hrc::ControlStatus::FLAG_STATE_STALE;
             return self.finish(
                 now_utime,
@@ -441,6 +444,9 @@ impl ControllerNode {
             } else {
                 hrc::JointVelocityCommand::REASON_WATCHDOG_ZERO
             };
+            // Zero was commanded: when the inputs return, the acceleration bound starts
+            // from the velocity the robot then reports, not from the last command.
+            self.held_zero = true;
             return self.finish(now_utime, state_seq, Vector6::zeros(), flags, None, reason);
         }
         if self.task.stop {
@@ -454,6 +460,9 @@ impl ControllerNode {
                 None,
                 hrc::JointVelocityCommand::REASON_STOPPED,
             );
+        }
+        if std::mem::take(&mut self.held_zero) {
+            self.ctl.set_previous_command(&qd);
         }
         let spec = TaskSpec { goal_world_m: self.task.goal_world_m, speed_scale: self.task.speed_scale };
         let start = Instant::now();

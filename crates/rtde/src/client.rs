@@ -348,6 +348,32 @@ impl RtdeClient {
         }
     }
 
+    /// What has already arrived, without waiting: a buffered data package or text
+    /// message, or `None` when nothing more is readable now (to catch up with a backlog
+    /// and keep only the newest state).
+    pub fn try_recv(&mut self) -> Result<Option<Received>, ClientError> {
+        if let Some(r) = self.pending.pop_front() {
+            return Ok(Some(r));
+        }
+        self.drain_frames(None)?;
+        if let Some(r) = self.pending.pop_front() {
+            return Ok(Some(r));
+        }
+        self.stream.set_nonblocking(true)?;
+        let read = self.stream.read(&mut self.read_buf);
+        self.stream.set_nonblocking(false)?;
+        match read {
+            Ok(0) => Err(ClientError::Closed),
+            Ok(n) => {
+                self.framer.push(self.read_buf.get(..n).unwrap_or(&[]));
+                self.drain_frames(None)?;
+                Ok(self.pending.pop_front())
+            }
+            Err(e) if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::Interrupted) => Ok(None),
+            Err(e) => Err(ClientError::Io(e)),
+        }
+    }
+
     /// The next data package, skipping text messages, waiting at most `timeout`.
     pub fn recv_data(&mut self, timeout: Duration) -> Result<DataPackage, ClientError> {
         let deadline = Instant::now() + timeout;

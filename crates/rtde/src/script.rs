@@ -30,7 +30,7 @@
 //! lasts exactly `speedj_periods` controller cycles (no extra `sync()` is needed, and
 //! none is issued: every branch spends time in `speedj` or ends the program).
 
-use std::io::{self, Write};
+use std::io::{self, Read, Write};
 use std::net::{Shutdown, TcpStream, ToSocketAddrs};
 use std::time::{Duration, Instant};
 
@@ -250,6 +250,20 @@ pub fn upload_script(addr: impl ToSocketAddrs, text: &str, timeout: Duration) ->
                 }
                 stream.flush()?;
                 let _ = stream.shutdown(Shutdown::Write);
+                // The realtime port streams robot state as soon as one connects; closing
+                // with that unread would reset the connection, which can discard the
+                // program's tail on the robot's side. Read it away for a moment first.
+                let _ = stream.set_read_timeout(Some(Duration::from_millis(20)));
+                let until = std::time::Instant::now() + Duration::from_millis(100);
+                let mut sink = [0u8; 4096];
+                while std::time::Instant::now() < until {
+                    match stream.read(&mut sink) {
+                        Ok(0) => break,
+                        Ok(_) => {}
+                        Err(e) if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut) => {}
+                        Err(_) => break,
+                    }
+                }
                 return Ok(());
             }
             Err(e) => last = e,

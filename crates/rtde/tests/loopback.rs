@@ -472,3 +472,32 @@ fn shutdown_closes_clients_promptly() {
     }
     assert!(RtdeClient::connect(c.peer_addr().expect("addr"), Duration::from_millis(300)).is_err());
 }
+
+#[test]
+fn try_recv_catches_up_with_a_backlog_without_waiting() {
+    let server = server();
+    let mut client = connect(&server);
+    client.setup_outputs(500.0, &OUTPUTS).expect("setup");
+    client.start().expect("start");
+    // Nothing has arrived yet: no wait, no package.
+    let t0 = Instant::now();
+    assert!(client.try_recv().expect("try").is_none());
+    assert!(t0.elapsed() < T, "try_recv returned without waiting for data");
+    for i in 0..50 {
+        server.publish(&sample(i));
+    }
+    // The first package, then everything already there, the newest last.
+    let mut stamps = vec![timestamp_of(client.recv(T).expect("first"))];
+    wait_until("the backlog arrived", || {
+        while let Some(r) = client.try_recv().expect("try") {
+            stamps.push(timestamp_of(r));
+        }
+        stamps.len() == 50
+    });
+    assert_eq!(stamps.first(), Some(&0.0));
+    assert_eq!(stamps.last(), Some(&(49.0 * 0.002)));
+    assert!(client.try_recv().expect("try").is_none(), "nothing left");
+    drop(server);
+    // A closed connection is an error, not "nothing yet".
+    wait_until("the close is seen", || matches!(client.try_recv(), Err(ClientError::Closed)));
+}
