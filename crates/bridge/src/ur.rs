@@ -396,10 +396,7 @@ fn session(
             if let Ok(c) = c {
                 let c = c.msg;
                 let window_s = (c.valid_until_utime - c.utime) as f64 * 1e-6;
-                if c.utime < connected_utime
-                    || window_s > MAX_VALIDITY_S
-                    || !c.qd_radps.iter().all(|v| v.is_finite())
-                {
+                if c.utime < connected_utime || window_s > MAX_VALIDITY_S || !c.qd_radps.iter().all(|v| v.is_finite()) {
                     stats.refused_commands += 1;
                     *newest = None;
                 } else {
