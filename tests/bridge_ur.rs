@@ -27,6 +27,8 @@ struct Shared {
     safety_mode: AtomicI32,
     /// The command code the bridge last wrote (input_int_register_24).
     command_code: AtomicI32,
+    /// Stop the program once (as on the teach pendant).
+    stop_program: AtomicBool,
     stop: AtomicBool,
 }
 
@@ -58,6 +60,9 @@ fn spawn_robot(shared: Arc<Shared>) -> (thread::JoinHandle<()>, String, String) 
             *shared.q.lock().expect("lock") = s.q_rad;
             if let Some(r) = robot.as_mut() {
                 r.set_safety_mode(shared.safety_mode.load(Ordering::Relaxed));
+                if shared.stop_program.swap(false, Ordering::Relaxed) {
+                    r.stop_program();
+                }
                 let code = r.server().inputs().int_registers[usize::from(hrc_rtde::script::COMMAND_REGISTER)];
                 shared.command_code.store(code, Ordering::Relaxed);
                 let m = RobotSample {
@@ -131,6 +136,7 @@ fn the_bridge_drives_the_simulated_robot_over_rtde() {
         cut_ms: AtomicI32::new(0),
         safety_mode: AtomicI32::new(1),
         command_code: AtomicI32::new(-1),
+        stop_program: AtomicBool::new(false),
         stop: AtomicBool::new(false),
     });
     let (robot, rtde, script) = spawn_robot(shared.clone());
@@ -221,6 +227,16 @@ fn the_bridge_drives_the_simulated_robot_over_rtde() {
     shared.safety_mode.store(1, Ordering::Relaxed);
     wait_status(&statuses, Duration::from_secs(5), |s| s.forwarding).expect("forwarding again");
 
+    // The program is stopped on the robot: the bridge stops forwarding, says so, sends the
+    // program again (the robot runs normally) and forwards again, on the same connection.
+    shared.stop_program.store(true, Ordering::Relaxed);
+    let s = wait_status(&statuses, Duration::from_secs(5), |s| !s.forwarding).expect("not forwarding");
+    assert!(s.detail.contains("program not running"), "{}", s.detail);
+    assert_eq!(s.connection, hrc::BridgeStatus::CONNECTION_CONNECTED);
+    wait_status(&statuses, Duration::from_secs(10), |s| s.forwarding).expect("forwarding after the re-upload");
+    let moved = drive(&lcm, &shared, Duration::from_millis(300), || command(0.2, 10_000));
+    assert!(moved > 0.03, "after the re-upload the arm moved {moved} rad");
+
     // The connection is cut for 1 s while the arm moves under commands at 500 Hz: the arm
     // stops (the plant holds a command 4 ms), the bridge reports it, connects again,
     // uploads the program again and moves the arm again.
@@ -284,5 +300,6 @@ fn the_bridge_drives_the_simulated_robot_over_rtde() {
     assert!(stats.speedj_sent > 500 && stats.hold_sent > 100, "{stats:?}");
     assert!(stats.expired_commands > 0, "{stats:?}");
     assert!(stats.refused_commands > 100, "5 s windows and NaN refused: {stats:?}");
-    assert!(stats.uploads >= 2, "{stats:?}");
+    assert!(stats.uploads >= 3, "one per connection and one after the stop: {stats:?}");
+    assert_eq!(stats.connects, 2, "the re-upload needed no reconnection: {stats:?}");
 }

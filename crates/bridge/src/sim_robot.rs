@@ -159,6 +159,13 @@ impl SimRtdeRobot {
         self.safety_mode = mode;
     }
 
+    /// Stops the running program, as a stop on the teach pendant would.
+    pub fn stop_program(&mut self) {
+        if self.emulator.take().is_some() {
+            eprintln!("sim robot: the program was stopped");
+        }
+    }
+
     /// One control period at `now`: publishes `m`, runs the program, and says what the arm
     /// must do.
     pub fn step(&mut self, m: &RobotSample, now: Instant) -> ArmCommand {
