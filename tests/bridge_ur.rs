@@ -9,9 +9,10 @@ use std::sync::{Arc, Mutex};
 use std::thread;
 use std::time::{Duration, Instant};
 
-use hrc_bridge::sim_robot::{ArmCommand, RobotSample, SimRtdeRobot};
+use hrc_bridge::sim_robot::SimRtdeRobot;
 use hrc_bridge::ur::{UrBridgeConfig, run};
 use hrc_bus::{Lcm, now_utime};
+use hrc_cell::cell::serve_rtde;
 use hrc_msgs::{channels, hrc};
 use hrc_twin::{Plant, PlantConfig};
 
@@ -65,17 +66,8 @@ fn spawn_robot(shared: Arc<Shared>) -> (thread::JoinHandle<()>, String, String) 
                 }
                 let code = r.server().inputs().int_registers[usize::from(hrc_rtde::script::COMMAND_REGISTER)];
                 shared.command_code.store(code, Ordering::Relaxed);
-                let m = RobotSample {
-                    time_s: s.time_s,
-                    q_rad: s.q_rad,
-                    qd_radps: s.qd_radps,
-                    tcp_pose_base: s.tcp_pose_base,
-                };
                 shared.published.lock().expect("lock").push((s.time_s, Instant::now()));
-                match r.step(&m, Instant::now()) {
-                    ArmCommand::Velocity { qd_radps, valid_s } => plant.command(qd_radps, valid_s),
-                    ArmCommand::Stop => plant.command([0.0; 6], 0.0),
-                }
+                serve_rtde(r, &mut plant, true);
             }
             plant.step();
             steps += 1;

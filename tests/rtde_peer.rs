@@ -10,7 +10,8 @@ use std::sync::{Arc, Mutex};
 use std::thread;
 use std::time::{Duration, Instant};
 
-use hrc_bridge::sim_robot::{RobotSample, SimRtdeRobot};
+use hrc_bridge::sim_robot::SimRtdeRobot;
+use hrc_cell::cell::serve_rtde;
 use hrc_twin::{Plant, PlantConfig};
 
 fn numbers(json: &str, key: &str) -> Vec<f64> {
@@ -57,14 +58,8 @@ fn ur_rtde_reads_the_simulated_robot() {
             let mut k = 0u64;
             while !stop.load(Ordering::Relaxed) {
                 let s = plant.measured_state();
-                let m = RobotSample {
-                    time_s: s.time_s,
-                    q_rad: s.q_rad,
-                    qd_radps: s.qd_radps,
-                    tcp_pose_base: s.tcp_pose_base,
-                };
                 log.lock().expect("lock").push((s.time_s, s.q_rad, s.tcp_pose_base));
-                let _ = r.step(&m, Instant::now());
+                serve_rtde(&mut r, &mut plant, false);
                 plant.step();
                 k += 1;
                 let next = start + Duration::from_secs_f64(k as f64 * plant.timestep_s());

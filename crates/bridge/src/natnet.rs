@@ -7,6 +7,7 @@
 //! [`SILENCE_S`] counts as lost: the bridge reports it and connects again. Undecodable
 //! packets are counted by kind (logged once each) and never published.
 
+use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
@@ -58,11 +59,11 @@ impl std::fmt::Display for BridgeError {
 
 impl std::error::Error for BridgeError {}
 
-/// A NatNet frame as the bus's mocap frame; bodies named by `name_of` (the model
-/// definitions), then the calibration.
+/// A NatNet frame as the bus's mocap frame; bodies named by `names` (the model
+/// definitions' ids → names), then the calibration.
 pub fn to_mocap(
     frame: &FrameOfData,
-    name_of: impl Fn(i32) -> Option<String>,
+    names: &BTreeMap<i32, String>,
     calibration: &Calibration,
     clock_hz: u64,
     seq: i64,
@@ -72,7 +73,14 @@ pub fn to_mocap(
         .rigid_bodies
         .iter()
         .map(|rb| {
-            let streamed = name_of(rb.id).unwrap_or_else(|| format!("rigid_body_{}", rb.id));
+            let unnamed;
+            let streamed = match names.get(&rb.id) {
+                Some(n) => n.as_str(),
+                None => {
+                    unnamed = format!("rigid_body_{}", rb.id);
+                    unnamed.as_str()
+                }
+            };
             let [qx, qy, qz, qw] = rb.orientation;
             let (position_m, quaternion_wxyz) = calibration
                 .to_world(rb.position.map(f64::from), [f64::from(qw), f64::from(qx), f64::from(qy), f64::from(qz)]);
@@ -82,7 +90,7 @@ pub fn to_mocap(
             let sane = rb.position.iter().all(|v| v.is_finite()) && (0.5..2.0).contains(&norm);
             hrc::RigidBody {
                 id: rb.id,
-                name: calibration.name(&streamed).to_owned(),
+                name: calibration.name(streamed).to_owned(),
                 position_m,
                 quaternion_wxyz,
                 tracking_valid: rb.tracking_valid() && sane,
@@ -165,7 +173,7 @@ pub fn run(lcm: &Lcm, cfg: &NatNetBridgeConfig, stop: &AtomicBool) -> Result<Nat
                     seq += 1;
                     let msg = to_mocap(
                         &frame,
-                        |id| client.rigid_body_name(id).map(str::to_owned),
+                        client.rigid_body_names(),
                         &cfg.calibration,
                         info.high_res_clock_frequency,
                         seq,

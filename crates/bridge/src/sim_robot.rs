@@ -190,8 +190,11 @@ impl SimRtdeRobot {
                 self.emulator = None;
             }
         }
-        let inputs = self.server.inputs();
-        let tick = self.emulator.as_mut().map(|e| e.tick(&inputs, now));
+        // The program reads the registers in place (no copy of the table every period).
+        let tick = match self.emulator.as_mut() {
+            Some(e) => Some(self.server.with_inputs(|inputs| e.tick(inputs, now))),
+            None => None,
+        };
         if tick.is_some_and(|t| t.stopped.is_some()) {
             eprintln!("sim robot: the program stopped: {:?}", tick.and_then(|t| t.stopped));
             self.emulator = None;

@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use hrc_bus::{Lcm, now_utime};
 use hrc_msgs::{channels, hrc};
 use hrc_rtde::Value;
-use hrc_rtde::client::{ClientError, DataPackage, OutputRecipe, Received, RtdeClient};
+use hrc_rtde::client::{ClientError, DataPackage, Received, RtdeClient};
 use hrc_rtde::script::{self, ScriptConfig, command, status};
 
 use crate::health::{Connection, Health};
@@ -111,29 +111,66 @@ pub const HEARTBEAT_PACKAGES: u32 = 20;
 /// Wait between uploads of a program that stopped while the robot ran normally, s.
 pub const REUPLOAD_INTERVAL_S: f64 = 2.0;
 
+/// Why commands do not go to the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Blocked {
+    /// The robot mode is not RUNNING.
+    RobotMode(i32),
+    /// The safety mode is not NORMAL.
+    SafetyMode(i32),
+    /// The program stopped on a fault.
+    ProgramFault,
+    /// No program runs (the runtime state).
+    NotRunning(u32),
+    /// The program has not seen its first HOLD.
+    Waiting,
+    /// The program reports another status.
+    Status(i32),
+    /// The program's heartbeat did not advance for [`HEARTBEAT_PACKAGES`].
+    Heartbeat,
+}
+
+impl std::fmt::Display for Blocked {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            Blocked::RobotMode(m) => write!(f, "robot mode {m} ({})", robot_mode_name(m)),
+            Blocked::SafetyMode(m) => write!(f, "safety mode {m} ({})", safety_mode_name(m)),
+            Blocked::ProgramFault => {
+                f.write_str("the program stopped on a fault (a bad command); it is uploaded again")
+            }
+            Blocked::NotRunning(r) => write!(
+                f,
+                "program not running (runtime state {r}); the bridge uploads it again, or start it on the teach \
+                 pendant with --no-upload; the robot must be in remote control"
+            ),
+            Blocked::Waiting => f.write_str("the program waits for its first HOLD"),
+            Blocked::Status(s) => write!(f, "the program reports status {s}"),
+            Blocked::Heartbeat => {
+                write!(f, "the program's heartbeat stopped (unchanged for more than {HEARTBEAT_PACKAGES} packages)")
+            }
+        }
+    }
+}
+
 /// Whether commands may go to the robot: running, safety normal, the program playing
 /// and ready or moving. `Err` says why not.
-pub fn forwarding(robot_mode: i32, safety_mode: i32, runtime_state: u32, program_status: i32) -> Result<(), String> {
+pub fn forwarding(robot_mode: i32, safety_mode: i32, runtime_state: u32, program_status: i32) -> Result<(), Blocked> {
     if robot_mode != i32::from(hrc::Ur10eState::ROBOT_MODE_RUNNING) {
-        return Err(format!("robot mode {robot_mode} ({})", robot_mode_name(robot_mode)));
+        return Err(Blocked::RobotMode(robot_mode));
     }
     if safety_mode != i32::from(hrc::Ur10eState::SAFETY_MODE_NORMAL) {
-        return Err(format!("safety mode {safety_mode} ({})", safety_mode_name(safety_mode)));
+        return Err(Blocked::SafetyMode(safety_mode));
     }
     if program_status == status::FAULT {
-        return Err("the program stopped on a fault (a bad command); it is uploaded again".into());
+        return Err(Blocked::ProgramFault);
     }
     if runtime_state != hrc::Ur10eState::RUNTIME_PLAYING as u32 {
-        return Err(format!(
-            "program not running (runtime state {runtime_state}); the bridge uploads it again, or start it on the \
-             teach pendant with --no-upload; the robot must be in remote control"
-        ));
+        return Err(Blocked::NotRunning(runtime_state));
     }
     match program_status {
         status::READY | status::MOVING => Ok(()),
-        status::WAITING => Err("the program waits for its first HOLD".into()),
-        status::FAULT => Err("the program stopped on a fault".into()),
-        s => Err(format!("the program reports status {s}")),
+        status::WAITING => Err(Blocked::Waiting),
+        s => Err(Blocked::Status(s)),
     }
 }
 
@@ -178,29 +215,32 @@ struct Sample {
     heartbeat: i32,
 }
 
-fn decode(outputs: &OutputRecipe, pkg: &DataPackage) -> Result<Sample, String> {
-    let v6 = |name: &str| match outputs.value(pkg, name) {
+/// One output package of the recipe [`OUTPUTS`] (values in that order: the recipe was
+/// set up with exactly those names).
+fn decode(pkg: &DataPackage) -> Result<Sample, String> {
+    let at = |i: usize| pkg.values.get(i);
+    let v6 = |i: usize| match at(i) {
         Some(Value::Vector6d(v)) => Ok(*v),
-        other => Err(format!("{name}: expected VECTOR6D, got {other:?}")),
+        other => Err(format!("{}: expected VECTOR6D, got {other:?}", OUTPUTS[i])),
     };
-    let i32v = |name: &str| match outputs.value(pkg, name) {
+    let i32v = |i: usize| match at(i) {
         Some(Value::Int32(v)) => Ok(*v),
-        other => Err(format!("{name}: expected INT32, got {other:?}")),
+        other => Err(format!("{}: expected INT32, got {other:?}", OUTPUTS[i])),
     };
-    let timestamp = match outputs.value(pkg, "timestamp") {
+    let timestamp = match at(0) {
         Some(Value::Double(t)) => *t,
         other => return Err(format!("timestamp: expected DOUBLE, got {other:?}")),
     };
-    let runtime_state = match outputs.value(pkg, "runtime_state") {
+    let runtime_state = match at(7) {
         Some(Value::Uint32(v)) => *v,
         other => return Err(format!("runtime_state: expected UINT32, got {other:?}")),
     };
-    let (robot_mode, safety_mode) = (i32v("robot_mode")?, i32v("safety_mode")?);
+    let (robot_mode, safety_mode) = (i32v(5)?, i32v(6)?);
     let state = hrc::Ur10eState {
-        q_rad: v6("actual_q")?,
-        qd_radps: v6("actual_qd")?,
-        tcp_pose_base: v6("actual_TCP_pose")?,
-        tcp_speed_base: v6("actual_TCP_speed")?,
+        q_rad: v6(1)?,
+        qd_radps: v6(2)?,
+        tcp_pose_base: v6(3)?,
+        tcp_speed_base: v6(4)?,
         controller_time_s: timestamp,
         robot_mode: robot_mode.clamp(-128, 127) as i8,
         safety_mode: safety_mode.clamp(-128, 127) as i8,
@@ -208,14 +248,7 @@ fn decode(outputs: &OutputRecipe, pkg: &DataPackage) -> Result<Sample, String> {
         source: hrc::Ur10eState::SOURCE_RTDE,
         ..Default::default()
     };
-    Ok(Sample {
-        state,
-        robot_mode,
-        safety_mode,
-        runtime_state,
-        program_status: i32v("output_int_register_24")?,
-        heartbeat: i32v("output_int_register_25")?,
-    })
+    Ok(Sample { state, robot_mode, safety_mode, runtime_state, program_status: i32v(8)?, heartbeat: i32v(9)? })
 }
 
 fn inputs(code: i32, qd: [f64; 6], acceleration: f64) -> [Value; 8] {
@@ -299,7 +332,7 @@ fn session(
     let mut client = RtdeClient::connect(cfg.rtde_addr.as_str(), cfg.timeout)?;
     let version = client.controller_version()?;
     let hz = if version.major >= 5 { 500.0 } else { 125.0 };
-    let outputs = client.setup_outputs(hz, &OUTPUTS)?;
+    client.setup_outputs(hz, &OUTPUTS)?;
     let input = client.setup_inputs(&script::INPUT_RECIPE)?;
     client.start()?;
     let accel = cfg.script.max_joint_acceleration;
@@ -329,6 +362,7 @@ fn session(
         eprintln!("{NAME}: controller says ({:?}, {}): {}", t.level, t.source, t.message);
     };
     let mut heartbeat: Option<(i32, u32)> = None;
+    let mut last_allowed: Option<Result<(), Blocked>> = None;
     while !stop.load(Ordering::Relaxed) {
         health.publish_status(lcm, false).map_err(bus)?;
         let mut pkg = match client.recv(cfg.timeout)? {
@@ -349,7 +383,7 @@ fn session(
             }
         }
         let at = Instant::now();
-        let sample = match decode(&outputs, &pkg) {
+        let sample = match decode(&pkg) {
             Ok(s) => s,
             Err(e) => {
                 health.decode_error("unexpected value type", &e);
@@ -372,11 +406,15 @@ fn session(
         let mut allowed =
             forwarding(sample.robot_mode, sample.safety_mode, sample.runtime_state, sample.program_status);
         if allowed.is_ok() && beats > HEARTBEAT_PACKAGES {
-            allowed = Err(format!("the program's heartbeat stopped ({beats} packages unchanged)"));
+            allowed = Err(Blocked::Heartbeat);
         }
-        match &allowed {
-            Ok(()) => health.set_forwarding(true, ""),
-            Err(why) => health.set_forwarding(false, why),
+        // The reason is written out only when it changes, not for every package.
+        if last_allowed != Some(allowed) {
+            last_allowed = Some(allowed);
+            match allowed {
+                Ok(()) => health.set_forwarding(true, ""),
+                Err(why) => health.set_forwarding(false, &why.to_string()),
+            }
         }
         // A program that stopped while the robot runs normally is sent again.
         let robot_ok = sample.robot_mode == i32::from(hrc::Ur10eState::ROBOT_MODE_RUNNING)
@@ -448,12 +486,12 @@ mod tests {
         assert_eq!(forwarding(running, normal, playing, status::MOVING), Ok(()));
         for (mode, word) in [(5, "idle"), (3, "power off"), (6, "backdrive"), (-1, "no controller")] {
             let e = forwarding(mode, normal, playing, status::READY).expect_err("not running");
-            assert!(e.contains(word), "{e}");
+            assert!(e.to_string().contains(word), "{e}");
         }
         for (mode, word) in [(2, "reduced"), (3, "protective stop"), (5, "safeguard stop"), (7, "robot emergency stop")]
         {
             let e = forwarding(running, mode, playing, status::READY).expect_err("not normal");
-            assert!(e.contains(word), "{e}");
+            assert!(e.to_string().contains(word), "{e}");
         }
         for state in [0, 1, 3, 4, 5] {
             assert!(forwarding(running, normal, state, status::READY).is_err(), "runtime state {state}");
@@ -461,7 +499,7 @@ mod tests {
         for (st, word) in [(status::WAITING, "first HOLD"), (status::FAULT, "fault"), (status::NOT_RUNNING, "status 0")]
         {
             let e = forwarding(running, normal, playing, st).expect_err("program not ready");
-            assert!(e.contains(word), "{e}");
+            assert!(e.to_string().contains(word), "{e}");
         }
     }
 }

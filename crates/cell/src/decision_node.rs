@@ -345,7 +345,7 @@ pub fn run_decision(
     let requests = lcm.subscribe::<hrc::OperatorRequest>(channels::OPERATOR_REQUEST, 256)?;
     let results = lcm.subscribe::<hrc::PredictionResult>(channels::PREDICTION_RESULT, 64)?;
     let statuses = lcm.subscribe::<hrc::ControlStatus>(channels::CONTROL_STATUS, 1024)?;
-    let mut last_state: Option<(i8, i16, i16, i64, i64)> = None;
+    let mut last_state: Option<hrc_decision::Summary> = None;
     let mut last_publish = 0i64;
     while !stop.load(Ordering::Relaxed) {
         // Wake at least every 10 ms for the timers and the task re-send.
@@ -375,14 +375,8 @@ pub fn run_decision(
             // Lost messages are re-sent (tasks) or answered by timers (checks, replies).
             eprintln!("decision: publish failed: {e}");
         }
-        let v = node.machine().view();
-        let key = (
-            phase_code(v.phase),
-            v.task_index.map_or(-1, |i| i as i16),
-            v.queued as i16,
-            v.active_task_id,
-            v.pending_proposal_id,
-        );
+        // The message (and its text) is made only when the state changed or is due.
+        let key = node.machine().summary();
         if last_state != Some(key) || now - last_publish >= 500_000 {
             let msg = node.state_msg(now);
             if let Err(e) = lcm.publish(channels::DECISION_STATE, &msg) {

@@ -329,7 +329,7 @@ pub fn run_once(
         }
         // Progress of the job.
         let v = decision.machine().view();
-        if logged.as_ref() != Some(&(v.phase, v.detail.clone())) {
+        if logged.as_ref().is_none_or(|(phase, detail)| *phase != v.phase || *detail != v.detail) {
             logged = Some((v.phase, v.detail.clone()));
             speech.transcript.push((
                 t,

@@ -276,19 +276,23 @@ pub async fn run_operator(
     let mut seen: Option<(Phase, i64, Option<usize>)> = None;
     let deadline = started + Duration::from_secs_f64(script.timeout_s);
     let clock = || started.elapsed().as_secs_f64();
+    // Every decision state that arrived, in order, to the policy; the newest kept.
+    let drain = |policy: &mut Policy, seen: &mut Option<(Phase, i64, Option<usize>)>| {
+        while let Some(Ok(s)) = states.try_recv() {
+            if let Some(phase) = crate::decision_node::phase_from_code(s.msg.state) {
+                let task = usize::try_from(s.msg.task_index).ok();
+                *seen = Some((phase, s.msg.pending_proposal_id, task));
+                policy.observe(phase, s.msg.pending_proposal_id, task, clock());
+            }
+        }
+    };
     while !stop.load(Ordering::Relaxed) && Instant::now() < deadline {
         while let Some(Ok(u)) = utterances.try_recv() {
             if hrc_comms::sinks::is_robot_initiated(&u.msg) {
                 transcript.push(Who::Robot, &u.msg.text);
             }
         }
-        while let Some(Ok(s)) = states.try_recv() {
-            if let Some(phase) = crate::decision_node::phase_from_code(s.msg.state) {
-                let task = usize::try_from(s.msg.task_index).ok();
-                seen = Some((phase, s.msg.pending_proposal_id, task));
-                policy.observe(phase, s.msg.pending_proposal_id, task, clock());
-            }
-        }
+        drain(&mut policy, &mut seen);
         if seen.is_some_and(|(p, _, _)| p == Phase::JobEnd) {
             result.job_ended = true;
             break;
@@ -302,12 +306,7 @@ pub async fn run_operator(
             }
             talk(voice, &mut result, intent, &[]).await?;
             // What the reply left behind (states published before the reply).
-            while let Some(Ok(s)) = states.try_recv() {
-                if let Some(phase) = crate::decision_node::phase_from_code(s.msg.state) {
-                    seen = Some((phase, s.msg.pending_proposal_id, usize::try_from(s.msg.task_index).ok()));
-                    policy.observe(phase, s.msg.pending_proposal_id, seen.and_then(|x| x.2), clock());
-                }
-            }
+            drain(&mut policy, &mut seen);
             if let Some((phase, proposal, task)) = seen {
                 policy.answered(phase, proposal, task, clock());
             }

@@ -401,6 +401,21 @@ pub struct Stats {
     pub tasks_skipped: u32,
 }
 
+/// The parts of [`View`] that are numbers: a change in them is a change of state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Summary {
+    /// The phase.
+    pub phase: Phase,
+    /// Index of the current task (None: none).
+    pub task_index: Option<usize>,
+    /// Requests queued.
+    pub queued: usize,
+    /// The controller's task in force (0: none).
+    pub active_task_id: i64,
+    /// The proposal waiting for an answer (0: none).
+    pub pending_proposal_id: i64,
+}
+
 /// What the machine shows of itself (the decision state message).
 #[derive(Debug, Clone, PartialEq)]
 pub struct View {

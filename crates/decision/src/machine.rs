@@ -5,7 +5,7 @@ use std::collections::VecDeque;
 use crate::words;
 use crate::{
     Action, Alternative, Command, ControlFeedback, Event, Job, Mode, Motion, Phase, PredictionOutcome, Settings,
-    SetupError, Stats, Timer, Utterance, UtteranceKind, View,
+    SetupError, Stats, Summary, Timer, Utterance, UtteranceKind, View,
 };
 
 /// A step of the job: task index and step index.
@@ -147,17 +147,30 @@ impl Machine {
         self.proposal.as_ref().map(|p| p.proposal_id)
     }
 
-    /// The state as shown on the bus.
-    pub fn view(&self) -> View {
-        View {
+    /// What changes the decision state message, without its text (cheap enough to look
+    /// at after every event).
+    pub fn summary(&self) -> Summary {
+        Summary {
             phase: self.phase,
-            mode: self.settings.mode,
-            job: self.job.name.clone(),
             task_index: self.current_cursor().map(|c| c.task),
-            num_tasks: self.job.tasks.len(),
             queued: self.queue.len(),
             active_task_id: self.controller_task_id,
             pending_proposal_id: self.pending_proposal().unwrap_or(0),
+        }
+    }
+
+    /// The state as shown on the bus.
+    pub fn view(&self) -> View {
+        let s = self.summary();
+        View {
+            phase: s.phase,
+            mode: self.settings.mode,
+            job: self.job.name.clone(),
+            task_index: s.task_index,
+            num_tasks: self.job.tasks.len(),
+            queued: s.queued,
+            active_task_id: s.active_task_id,
+            pending_proposal_id: s.pending_proposal_id,
             detail: self.describe(),
         }
     }

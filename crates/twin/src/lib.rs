@@ -133,12 +133,6 @@ impl Model {
         self.inner.ffi().opt.timestep
     }
 
-    /// Physics steps per control period of `period_s`: the period must be a whole
-    /// multiple (≥ 1) of the model's time step.
-    pub fn substeps(&self, period_s: f64) -> Result<usize, TwinError> {
-        substeps(period_s, self.timestep_s())
-    }
-
     /// Steps a fresh simulation of this model `steps` times and returns its time, s.
     pub fn simulate_from_rest(&self, steps: usize) -> f64 {
         let mut data = MjData::new(&self.inner);
