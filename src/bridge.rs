@@ -2,15 +2,16 @@
 
 use std::net::Ipv4Addr;
 use std::path::PathBuf;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::{Context, bail};
 use hrc_bridge::Calibration;
 use hrc_bridge::natnet::NatNetBridgeConfig;
-use hrc_bus::Lcm;
+use hrc_bridge::ur::UrBridgeConfig;
+use hrc_cell::nodes::{NatNetBridge, NodeReport, UrBridge};
 use hrc_natnet::client::{ClientConfig, Transport};
+
+use crate::bus::{Global, run_alone};
 
 /// Which bridge.
 #[derive(Debug, clap::Subcommand)]
@@ -95,93 +96,147 @@ pub struct NatNetArgs {
     retry: f64,
 }
 
-/// A flag that Ctrl-C (SIGINT) sets, so that a bridge ends with a final status (the
-/// controller learns at once instead of after its timeout) and its counters.
-fn stop_on_ctrl_c() -> anyhow::Result<Arc<AtomicBool>> {
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-    std::thread::spawn(move || {
-        if rt.block_on(tokio::signal::ctrl_c()).is_ok() {
-            flag.store(true, Ordering::Relaxed);
+/// The UR bridge's settings: the robot at `host` (RTDE on `port`, the program uploaded
+/// to `script_port` unless `upload` is false).
+pub fn ur_config(
+    host: &str,
+    port: u16,
+    script_port: u16,
+    upload: bool,
+    timeout: f64,
+    retry: f64,
+) -> anyhow::Result<UrBridgeConfig> {
+    for (name, v) in [("timeout", timeout), ("retry", retry)] {
+        if !(v.is_finite() && v > 0.0 && v <= 60.0) {
+            bail!("--{name} must be in (0, 60] s, got {v}");
         }
-    });
-    Ok(stop)
+    }
+    if host.is_empty() || host.contains(':') && !host.starts_with('[') {
+        bail!("--host takes the address only (the port is --port), got {host:?}");
+    }
+    Ok(UrBridgeConfig {
+        rtde_addr: format!("{host}:{port}"),
+        script_addr: upload.then(|| format!("{host}:{script_port}")),
+        script: hrc_bridge::ur::script_config(),
+        timeout: Duration::from_secs_f64(timeout),
+        retry: Duration::from_secs_f64(retry),
+    })
 }
 
-pub fn run(lcm_url: Option<&str>, cmd: &BridgeCommand) -> anyhow::Result<()> {
-    match cmd {
-        BridgeCommand::Natnet(args) => run_natnet(lcm_url, args),
-        BridgeCommand::Ur(args) => run_ur(lcm_url, args),
+/// Where Motive is and how its stream arrives.
+#[derive(Debug, Clone)]
+pub struct NatNetTarget {
+    /// Motive's address.
+    pub server: Ipv4Addr,
+    /// This machine's address facing it.
+    pub local: Ipv4Addr,
+    /// Motive's command port.
+    pub command_port: u16,
+    /// The data port.
+    pub data_port: u16,
+    /// Unicast, multicast, or as Motive says.
+    pub transport: TransportArg,
+    /// The multicast group.
+    pub multicast_group: Ipv4Addr,
+    /// Capture frame to world, names.
+    pub calibration: Option<PathBuf>,
+    /// NatNet bitstream to ask for (MAJOR.MINOR).
+    pub bitstream: Option<String>,
+    /// Wait between connection attempts, s.
+    pub retry: f64,
+}
+
+impl NatNetTarget {
+    /// Motive at `server`, seen from `local`, with the defaults of `hrc bridge natnet`.
+    pub fn new(server: Ipv4Addr, local: Ipv4Addr) -> NatNetTarget {
+        NatNetTarget {
+            server,
+            local,
+            command_port: hrc_natnet::DEFAULT_COMMAND_PORT,
+            data_port: hrc_natnet::DEFAULT_DATA_PORT,
+            transport: TransportArg::Follow,
+            multicast_group: hrc_natnet::DEFAULT_MULTICAST_GROUP,
+            calibration: None,
+            bitstream: None,
+            retry: 1.0,
+        }
+    }
+
+    /// The NatNet bridge's settings.
+    pub fn config(&self) -> anyhow::Result<NatNetBridgeConfig> {
+        if !(self.retry.is_finite() && self.retry > 0.0 && self.retry <= 60.0) {
+            bail!("--retry must be in (0, 60] s, got {}", self.retry);
+        }
+        if self.transport == TransportArg::Multicast && !self.multicast_group.is_multicast() {
+            bail!("the multicast group {} is not a multicast address", self.multicast_group);
+        }
+        let calibration = match &self.calibration {
+            None => Calibration::identity(),
+            Some(p) => {
+                let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+                Calibration::from_toml(&text).with_context(|| format!("in {}", p.display()))?
+            }
+        };
+        let mut client = ClientConfig::new(self.server, self.local);
+        client.command_port = self.command_port;
+        client.data_port = self.data_port;
+        client.transport = match self.transport {
+            TransportArg::Follow => Transport::FollowServer,
+            TransportArg::Unicast => Transport::Unicast,
+            TransportArg::Multicast => Transport::Multicast { group: self.multicast_group },
+        };
+        if let Some(v) = &self.bitstream {
+            let (major, minor) = v
+                .split_once('.')
+                .and_then(|(a, b)| Some((a.parse::<u8>().ok()?, b.parse::<u8>().ok()?)))
+                .with_context(|| format!("--bitstream {v}: expected MAJOR.MINOR, e.g. 4.1"))?;
+            client.bitstream_version = Some(hrc_natnet::Version::new(major, minor));
+        }
+        Ok(NatNetBridgeConfig { client, calibration, retry: Duration::from_secs_f64(self.retry) })
     }
 }
 
-fn run_ur(lcm_url: Option<&str>, args: &UrArgs) -> anyhow::Result<()> {
-    let script = hrc_bridge::ur::script_config();
+pub fn run(global: &Global, cmd: &BridgeCommand) -> anyhow::Result<()> {
+    match cmd {
+        BridgeCommand::Natnet(args) => run_natnet(global, args),
+        BridgeCommand::Ur(args) => run_ur(global, args),
+    }
+}
+
+fn run_ur(global: &Global, args: &UrArgs) -> anyhow::Result<()> {
     if args.print_program {
-        print!("{}", hrc_rtde::script::program(&script)?);
+        print!("{}", hrc_rtde::script::program(&hrc_bridge::ur::script_config())?);
         return Ok(());
     }
-    for (name, v) in [("--timeout", args.timeout), ("--retry", args.retry)] {
-        if !(v.is_finite() && v > 0.0 && v <= 60.0) {
-            bail!("{name} must be in (0, 60] s, got {v}");
-        }
-    }
-    if args.host.is_empty() || args.host.contains(':') && !args.host.starts_with('[') {
-        bail!("--host takes the address only (the port is --port), got {:?}", args.host);
-    }
-    let cfg = hrc_bridge::ur::UrBridgeConfig {
-        rtde_addr: format!("{}:{}", args.host, args.port),
-        script_addr: (!args.no_upload).then(|| format!("{}:{}", args.host, args.script_port)),
-        script,
-        timeout: Duration::from_secs_f64(args.timeout),
-        retry: Duration::from_secs_f64(args.retry),
-    };
-    let lcm = Lcm::new(lcm_url)?;
+    let cfg = ur_config(&args.host, args.port, args.script_port, !args.no_upload, args.timeout, args.retry)?;
+    let bus = global.open(None)?;
     eprintln!(
-        "ur bridge: RTDE at {}, states to {}, commands from {}, status on {} (Ctrl-C stops)",
+        "ur bridge: RTDE at {}, states to {}, commands from {} (one controller at a time), status on {} (Ctrl-C stops)",
         cfg.rtde_addr,
         hrc_msgs::channels::UR10E_STATE,
         hrc_msgs::channels::JOINT_VELOCITY_COMMAND,
         hrc_msgs::channels::BRIDGE_STATUS
     );
-    let stop = stop_on_ctrl_c()?;
-    let stats = hrc_bridge::ur::run(&lcm, &cfg, &stop)?;
-    eprintln!("ur bridge stopped: {stats:?}");
+    if let NodeReport::BridgeUr(stats) = run_alone(&bus, UrBridge { cfg })? {
+        eprintln!("ur bridge stopped: {stats:?}");
+    }
     Ok(())
 }
 
-fn run_natnet(lcm_url: Option<&str>, args: &NatNetArgs) -> anyhow::Result<()> {
-    if !(args.retry.is_finite() && args.retry > 0.0 && args.retry <= 60.0) {
-        bail!("--retry must be in (0, 60] s, got {}", args.retry);
-    }
-    if args.transport == TransportArg::Multicast && !args.multicast_group.is_multicast() {
-        bail!("--multicast-group {} is not a multicast address", args.multicast_group);
-    }
-    let calibration = match &args.calibration {
-        None => Calibration::identity(),
-        Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            Calibration::from_toml(&text).with_context(|| format!("in {}", p.display()))?
-        }
+fn run_natnet(global: &Global, args: &NatNetArgs) -> anyhow::Result<()> {
+    let target = NatNetTarget {
+        server: args.server,
+        local: args.local,
+        command_port: args.command_port,
+        data_port: args.data_port,
+        transport: args.transport,
+        multicast_group: args.multicast_group,
+        calibration: args.calibration.clone(),
+        bitstream: args.bitstream.clone(),
+        retry: args.retry,
     };
-    let mut client = ClientConfig::new(args.server, args.local);
-    client.command_port = args.command_port;
-    client.data_port = args.data_port;
-    client.transport = match args.transport {
-        TransportArg::Follow => Transport::FollowServer,
-        TransportArg::Unicast => Transport::Unicast,
-        TransportArg::Multicast => Transport::Multicast { group: args.multicast_group },
-    };
-    if let Some(v) = &args.bitstream {
-        let (major, minor) = v
-            .split_once('.')
-            .and_then(|(a, b)| Some((a.parse::<u8>().ok()?, b.parse::<u8>().ok()?)))
-            .with_context(|| format!("--bitstream {v}: expected MAJOR.MINOR, e.g. 4.1"))?;
-        client.bitstream_version = Some(hrc_natnet::Version::new(major, minor));
-    }
-    let cfg = NatNetBridgeConfig { client, calibration, retry: Duration::from_secs_f64(args.retry) };
-    let lcm = Lcm::new(lcm_url)?;
+    let cfg = target.config()?;
+    let bus = global.open(None)?;
     eprintln!(
         "natnet bridge: Motive at {}:{} ({:?}), frames to {}, status on {} (Ctrl-C stops)",
         args.server,
@@ -190,8 +245,8 @@ fn run_natnet(lcm_url: Option<&str>, args: &NatNetArgs) -> anyhow::Result<()> {
         hrc_msgs::channels::MOCAP,
         hrc_msgs::channels::BRIDGE_STATUS
     );
-    let stop = stop_on_ctrl_c()?;
-    let stats = hrc_bridge::natnet::run(&lcm, &cfg, &stop)?;
-    eprintln!("natnet bridge stopped: {stats:?}");
+    if let NodeReport::BridgeNatnet(stats) = run_alone(&bus, NatNetBridge { cfg })? {
+        eprintln!("natnet bridge stopped: {stats:?}");
+    }
     Ok(())
 }

@@ -3,16 +3,20 @@
 
 mod anova;
 mod bridge;
+mod bus;
 mod buscheck;
 mod experiment;
 mod fidelity;
+mod keys;
 mod logs;
 mod nodes;
 mod predict;
 mod reach;
 mod spy;
+mod status;
 mod talk;
 mod up;
+mod voice;
 
 use clap::{Parser, Subcommand};
 
@@ -23,11 +27,8 @@ include!(concat!(env!("OUT_DIR"), "/lcm_schemas.rs"));
 #[derive(Debug, Parser)]
 #[command(name = "hrc", version, about, long_about = None)]
 struct Cli {
-    /// LCM provider URL (udpm://GROUP:PORT?ttl=0, memq://, file:///PATH?mode=r|w).
-    /// Default: liblcm's own, which honours LCM_DEFAULT_URL
-    /// (udpm://239.255.76.67:7667?ttl=0).
-    #[arg(long, global = true, value_name = "URL")]
-    lcm_url: Option<String>,
+    #[command(flatten)]
+    global: bus::Global,
 
     #[command(subcommand)]
     command: Command,
@@ -35,10 +36,27 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Run the whole cell in one process: simulated UR10e and mocap, controller, twin,
-    /// decision layer, Alexa skill endpoint and speech, on the embedded paper job.
-    /// `--scripted` adds a simulated operator that talks to the endpoint over HTTP.
+    /// Run the whole cell in one process: the robot (simulated, or a UR10e over RTDE),
+    /// the mocap (simulated, or Motive over NatNet), controller, twin, decision layer,
+    /// Alexa skill endpoint and speech, on the embedded paper job. `--scripted` adds a
+    /// simulated operator that talks to the endpoint over HTTP.
     Up(up::UpArgs),
+    /// Run the voice layer on its own: the decision layer, the Alexa skill endpoint, the
+    /// text channel's requests and the speech sink, for a cell whose other nodes run
+    /// elsewhere on the bus.
+    Voice(voice::VoiceArgs),
+    /// Run the scripted operator on its own against a voice endpoint (`hrc voice` or
+    /// `hrc up`): it starts the job and answers the robot until the job ends.
+    Operator(voice::OperatorArgs),
+    /// List the nodes on the bus with their health, rates and counters.
+    Status(status::StatusArgs),
+    /// Make a cell key (`hrc key new FILE`).
+    #[command(subcommand)]
+    Key(keys::KeyCommand),
+    /// Make a local Alexa-style signer for `hrc operator` that `hrc voice --local-signer`
+    /// trusts (`hrc signer new DIR`).
+    #[command(subcommand)]
+    Signer(keys::SignerCommand),
     /// Single-factor ANOVA (the paper's Table I) from a CSV of samples or from group
     /// summaries: F, p-value and F critical.
     Anova(anova::AnovaArgs),
@@ -84,22 +102,29 @@ enum Command {
 
 fn main() {
     let cli = Cli::parse();
+    let g = &cli.global;
+    let url = g.lcm_url.as_deref();
     let result = match cli.command {
-        Command::Up(args) => up::run(cli.lcm_url.as_deref(), &args),
+        Command::Up(args) => up::run(g, &args),
+        Command::Voice(args) => voice::run_voice(g, &args),
+        Command::Operator(args) => voice::run_operator(g, &args),
+        Command::Status(args) => status::run(g, &args),
+        Command::Key(cmd) => keys::run_key(&cmd),
+        Command::Signer(cmd) => keys::run_signer(&cmd),
         Command::Anova(args) => anova::run(&args),
         Command::Experiment(args) => experiment::run(&args),
-        Command::Say(args) => talk::say(cli.lcm_url.as_deref(), &args),
-        Command::Shell(args) => talk::shell(cli.lcm_url.as_deref(), &args),
-        Command::Spy(args) => spy::run(cli.lcm_url.as_deref(), &args),
-        Command::Log(cmd) => logs::run(cli.lcm_url.as_deref(), &cmd),
-        Command::BusCheck(args) => buscheck::run(cli.lcm_url.as_deref(), &args),
+        Command::Say(args) => talk::say(g, &args),
+        Command::Shell(args) => talk::shell(g, &args),
+        Command::Spy(args) => spy::run(url, &args),
+        Command::Log(cmd) => logs::run(url, &cmd),
+        Command::BusCheck(args) => buscheck::run(url, &args),
         Command::Predict(args) => predict::run(&args),
         Command::Fidelity(args) => fidelity::run(&args),
-        Command::Twin(args) => predict::run_twin_node(cli.lcm_url.as_deref(), &args),
-        Command::Reach(args) => reach::run(cli.lcm_url.as_deref(), &args),
-        Command::Controller(args) => nodes::run_controller(cli.lcm_url.as_deref(), &args),
-        Command::Sim(args) => nodes::run_sim_node(cli.lcm_url.as_deref(), &args),
-        Command::Bridge(cmd) => bridge::run(cli.lcm_url.as_deref(), &cmd),
+        Command::Twin(args) => predict::run_twin_node(g, &args),
+        Command::Reach(args) => reach::run(g, &args),
+        Command::Controller(args) => nodes::run_controller(g, &args),
+        Command::Sim(args) => nodes::run_sim_node(g, &args),
+        Command::Bridge(cmd) => bridge::run(g, &cmd),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -1,23 +1,37 @@
-//! `hrc controller` and `hrc sim`: the control layer's two nodes, each on its own.
+//! `hrc controller` and `hrc sim`: the control layer's node and the simulated robot, each
+//! on its own; and what the commands share to load the configuration, the job and the
+//! scene.
 
+use std::net::SocketAddrV4;
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use anyhow::{Context, bail};
-use hrc_bus::Lcm;
-use hrc_cbf::{ActiveSetSolver, ClarabelSolver, QpSolver};
-use hrc_control::{CellConfig, ControllerNode, HOME_Q_RAD, ur10e_model};
-use hrc_twin::sim_node::{Pace, SimNodeConfig, run_sim};
+use hrc_cell::job::JobScenario;
+use hrc_cell::nodes::{NodeReport, Sim};
+use hrc_config::{CellConfig, Clock, HOME_Q_RAD};
+use hrc_sim::{NatNetFace, Pace, SimNodeConfig, SimRtdeRobot};
 use hrc_twin::{Plant, PlantConfig};
 
-/// Which QP solver the live controller uses.
+use crate::bus::{Global, run_alone};
+
+/// Which QP solver runs the CBF-QP.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum SolverChoice {
+pub enum SolverArg {
     /// The dense active-set solver (a few microseconds).
     ActiveSet,
     /// Clarabel, the interior-point reference (about 100 µs).
     Clarabel,
+}
+
+impl SolverArg {
+    /// The library's choice.
+    pub fn choice(self) -> hrc_config::SolverChoice {
+        match self {
+            SolverArg::ActiveSet => hrc_config::SolverChoice::ActiveSet,
+            SolverArg::Clarabel => hrc_config::SolverChoice::Clarabel,
+        }
+    }
 }
 
 #[derive(Debug, clap::Args)]
@@ -26,8 +40,8 @@ pub struct ControllerArgs {
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// QP solver.
-    #[arg(long, value_enum, default_value_t = SolverChoice::ActiveSet)]
-    solver: SolverChoice,
+    #[arg(long, value_enum, default_value_t = SolverArg::ActiveSet)]
+    solver: SolverArg,
 }
 
 /// Loads the cell configuration from a file or the embedded default.
@@ -41,27 +55,20 @@ pub fn load_config(path: Option<&PathBuf>) -> anyhow::Result<CellConfig> {
     })
 }
 
-/// A boxed solver of the chosen kind, sized for the cell.
-pub fn solver(choice: SolverChoice) -> Box<dyn QpSolver + Send> {
-    match choice {
-        SolverChoice::ActiveSet => Box::new(ActiveSetSolver::new(32, 256)),
-        SolverChoice::Clarabel => Box::new(ClarabelSolver::new()),
-    }
-}
-
-pub fn run_controller(lcm_url: Option<&str>, args: &ControllerArgs) -> anyhow::Result<()> {
+pub fn run_controller(global: &Global, args: &ControllerArgs) -> anyhow::Result<()> {
     let cfg = load_config(args.config.as_ref())?;
-    let mut node = ControllerNode::new(cfg, ur10e_model()?, solver(args.solver))?;
-    let lcm = Lcm::new(lcm_url)?;
+    let node = hrc_cell::cell::controller(&cfg, args.solver.choice(), Clock::Wall)?;
+    let bus = global.open(None)?;
     eprintln!(
-        "controller: {:?} solver, {} Hz, waiting for {} (Ctrl-C stops)",
+        "controller: {:?} solver, {} Hz, one QP per {} on {} (Ctrl-C stops)",
         args.solver,
-        (1.0 / node.config().cbf.dt_s).round(),
-        hrc_msgs::channels::UR10E_STATE
+        (1.0 / cfg.cbf.dt_s).round(),
+        hrc_msgs::channels::UR10E_STATE,
+        bus.url
     );
-    let stop = AtomicBool::new(false);
-    let stats = hrc_control::run(&lcm, &mut node, &stop)?;
-    eprintln!("controller stopped: {stats:?}");
+    if let NodeReport::Controller(stats) = run_alone(&bus, node)? {
+        eprintln!("controller stopped: {stats:?}");
+    }
     Ok(())
 }
 
@@ -70,6 +77,10 @@ pub struct SimArgs {
     /// Scene (MJCF); default: models/mjcf/scene.xml of this source tree.
     #[arg(long, value_name = "FILE")]
     scene: Option<PathBuf>,
+    /// A job scenario: where its bodies start, and its scene changes as the decision
+    /// layer on the bus goes through the job (the TurtleBot put beside place 2).
+    #[arg(long, value_name = "JOB")]
+    scenario: Option<PathBuf>,
     /// Step on the wall clock, or in lockstep with the controller (faster than real time).
     #[arg(long, value_enum, default_value_t = PaceArg::Realtime)]
     pace: PaceArg,
@@ -109,6 +120,12 @@ pub struct SimArgs {
     /// program moves the arm (run `hrc bridge ur` to put it on the bus). Real-time pace.
     #[arg(long, requires = "rtde_listen")]
     rtde_only: bool,
+    /// Serve the mocap bodies over NatNet as Motive does in unicast mode: commands on
+    /// HOST:PORT, the stream from PORT+1 (run `hrc bridge natnet --server HOST
+    /// --command-port PORT --data-port PORT+1 --transport unicast`); the simulated
+    /// robot then publishes no mocap on the bus itself.
+    #[arg(long, value_name = "HOST:PORT")]
+    natnet_listen: Option<SocketAddrV4>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -119,19 +136,28 @@ pub enum PaceArg {
     Lockstep,
 }
 
-/// The job `hrc up` and `hrc experiment` run when no `--scenario` is given.
+impl PaceArg {
+    /// The simulated robot's pace.
+    pub fn pace(self) -> Pace {
+        match self {
+            PaceArg::Realtime => Pace::RealTime,
+            PaceArg::Lockstep => Pace::Lockstep,
+        }
+    }
+}
+
+/// The job `hrc up`, `hrc voice` and `hrc experiment` run when no `--scenario` is given.
 const DEFAULT_JOB: &str = include_str!("../scenarios/paper_job.toml");
 
 /// The job scenario in `path`, or the embedded paper job.
-pub fn load_job_scenario(path: Option<&PathBuf>) -> anyhow::Result<hrc_twin::job::JobScenario> {
-    use anyhow::Context;
+pub fn load_job_scenario(path: Option<&PathBuf>) -> anyhow::Result<JobScenario> {
     let (text, origin) = match path {
         Some(p) => {
             (std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?, p.display().to_string())
         }
         None => (DEFAULT_JOB.to_owned(), "scenarios/paper_job.toml (embedded)".to_owned()),
     };
-    Ok(hrc_twin::job::JobScenario::from_toml(&text, &origin)?)
+    Ok(JobScenario::from_toml(&text, &origin)?)
 }
 
 /// The scene shipped in this source tree.
@@ -139,12 +165,15 @@ pub fn default_scene() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/mjcf/scene.xml")
 }
 
-pub fn run_sim_node(lcm_url: Option<&str>, args: &SimArgs) -> anyhow::Result<()> {
+pub fn run_sim_node(global: &Global, args: &SimArgs) -> anyhow::Result<()> {
     if !(args.mocap_hz.is_finite() && args.mocap_hz > 0.0 && args.mocap_hz <= 1000.0) {
         bail!("--mocap-hz must be in (0, 1000], got {}", args.mocap_hz);
     }
     if args.duration.is_some_and(|d| !(d.is_finite() && d > 0.0)) {
         bail!("--duration must be a positive number of seconds");
+    }
+    if (args.rtde_only || args.natnet_listen.is_some()) && args.pace != PaceArg::Realtime {
+        bail!("--rtde-only and --natnet-listen need --pace realtime (a client sets its own pace)");
     }
     let scene = args.scene.clone().unwrap_or_else(default_scene);
     let cfg = PlantConfig {
@@ -157,28 +186,23 @@ pub fn run_sim_node(lcm_url: Option<&str>, args: &SimArgs) -> anyhow::Result<()>
         period_s: hrc_twin::plant::UR_PERIOD_S,
     };
     let mut plant = Plant::from_scene_file(&scene, cfg, HOME_Q_RAD)?;
-    let lcm = Lcm::new(lcm_url)?;
+    let job = args.scenario.as_ref().map(|p| load_job_scenario(Some(p))).transpose()?;
+    if let Some(job) = &job {
+        for b in &job.bodies {
+            plant
+                .set_mocap_pose(&b.name, b.position_m, b.quaternion_wxyz)
+                .with_context(|| format!("{}: body {:?}", job.name, b.name))?;
+        }
+    }
     let node_cfg = SimNodeConfig {
-        pace: match args.pace {
-            PaceArg::Realtime => Pace::RealTime,
-            PaceArg::Lockstep => Pace::Lockstep,
-        },
+        pace: args.pace.pace(),
         mocap_hz: args.mocap_hz,
         robot_on_bus: !args.rtde_only,
+        mocap_on_bus: args.natnet_listen.is_none(),
         duration_s: args.duration,
         command_timeout: Duration::from_millis(50),
     };
-    eprintln!(
-        "simulated UR10e: {} ({:?}), {}mocap at {} Hz",
-        scene.display(),
-        args.pace,
-        if args.rtde_only { "" } else { "publishing state at 500 Hz, " },
-        args.mocap_hz
-    );
-    if args.rtde_only && args.pace != PaceArg::Realtime {
-        bail!("--rtde-only needs --pace realtime (an RTDE client sets its own pace)");
-    }
-    let mut rtde = match &args.rtde_listen {
+    let rtde = match &args.rtde_listen {
         None => None,
         Some(addr) => {
             let script = match &args.rtde_script_listen {
@@ -188,7 +212,7 @@ pub fn run_sim_node(lcm_url: Option<&str>, args: &SimArgs) -> anyhow::Result<()>
                     format!("{host}:{}", hrc_rtde::script::REALTIME_PORT)
                 }
             };
-            let r = hrc_bridge::sim_robot::SimRtdeRobot::bind(addr, Some(&script), args.rtde_only)?;
+            let r = SimRtdeRobot::bind(addr, Some(&script), args.rtde_only)?;
             eprintln!(
                 "simulated UR10e: RTDE on {}, program upload on {}{}",
                 r.rtde_addr(),
@@ -199,15 +223,42 @@ pub fn run_sim_node(lcm_url: Option<&str>, args: &SimArgs) -> anyhow::Result<()>
                     " (read-only: the bus commands the arm)"
                 }
             );
-            Some(r)
+            Some((r, args.rtde_only))
         }
     };
-    let stop = AtomicBool::new(false);
-    let stats = run_sim(&lcm, &mut plant, &node_cfg, &stop, |p| {
-        if let Some(r) = rtde.as_mut() {
-            hrc_cell::cell::serve_rtde(r, p, args.rtde_only);
+    let natnet = match args.natnet_listen {
+        None => None,
+        Some(addr) => {
+            let names: Vec<String> = plant.mocap_bodies().map(str::to_owned).collect();
+            let face = NatNetFace::bind(addr, &names)?;
+            eprintln!(
+                "simulated mocap: NatNet on {} (stream from port {}), bodies {}",
+                face.command_addr(),
+                addr.port() + 1,
+                names.join(", ")
+            );
+            Some(face)
         }
-    })?;
-    eprintln!("simulation ended: {stats:?}");
+    };
+    let bus = global.open(None)?;
+    eprintln!(
+        "simulated UR10e: {} ({:?}), {}{} at {} Hz",
+        scene.display(),
+        args.pace,
+        if args.rtde_only { "" } else { "state at 500 Hz on the bus, " },
+        if args.natnet_listen.is_some() { "mocap over NatNet" } else { "mocap on the bus" },
+        args.mocap_hz
+    );
+    let mut sim = Sim::new(plant, node_cfg);
+    sim.rtde = rtde;
+    sim.natnet = natnet;
+    if let Some(job) = &job {
+        sim.plan = Some(job.scene_plan(None, [0.0, 0.0]));
+    }
+    let transcript = std::sync::Arc::new(hrc_cell::operator::Transcript::new(true));
+    sim.transcript = Some(transcript);
+    if let NodeReport::Sim(r) = run_alone(&bus, sim)? {
+        eprintln!("simulation ended: {:?}; {} control period(s) with an arm contact", r.stats, r.contact_steps);
+    }
     Ok(())
 }

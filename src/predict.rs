@@ -4,12 +4,14 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use hrc_control::{HOME_Q_RAD, ur10e_model};
-use hrc_twin::predictor::{Prediction, Predictor, Reason, SolverKind};
+use hrc_cell::nodes::{NodeReport, Twin};
+use hrc_config::{Clock, HOME_Q_RAD, ur10e_model};
+use hrc_twin::predictor::{Prediction, Predictor, Reason};
 use hrc_twin::scenario::Scenario;
 use serde_json::json;
 
-use crate::nodes::{SolverChoice, default_scene, load_config};
+use crate::bus::{Global, run_alone};
+use crate::nodes::{SolverArg, default_scene, load_config};
 
 #[derive(Debug, clap::Args)]
 pub struct PredictArgs {
@@ -23,19 +25,11 @@ pub struct PredictArgs {
     #[arg(long, default_value_t = 2)]
     threads: usize,
     /// QP solver of the rollouts.
-    #[arg(long, value_enum, default_value_t = SolverChoice::ActiveSet)]
-    solver: SolverChoice,
+    #[arg(long, value_enum, default_value_t = SolverArg::ActiveSet)]
+    solver: SolverArg,
     /// Cell configuration (default: the embedded config/cell.toml).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
-}
-
-/// The predictor's solver for a command-line choice.
-pub fn solver_kind(choice: SolverChoice) -> SolverKind {
-    match choice {
-        SolverChoice::ActiveSet => SolverKind::ActiveSet,
-        SolverChoice::Clarabel => SolverKind::Clarabel,
-    }
 }
 
 fn reason_name(r: Reason) -> &'static str {
@@ -79,7 +73,7 @@ pub fn run(args: &PredictArgs) -> anyhow::Result<()> {
     let scenario = Scenario::from_toml(&text, &args.scenario.display().to_string())?;
     let mut cfg = load_config(args.config.as_ref())?;
     scenario.apply_overrides(&mut cfg);
-    let solver = solver_kind(args.solver);
+    let solver = args.solver.choice();
     let relaxable = cfg.obstacles.iter().position(|o| o.relaxable).unwrap_or(0);
     let predictor = Predictor::new(&default_scene(), cfg, ur10e_model()?, args.threads, solver)?;
     let (snapshot, spec) = scenario.to_request(&predictor, HOME_Q_RAD)?;
@@ -112,26 +106,26 @@ pub struct TwinArgs {
     #[arg(long, default_value_t = 2)]
     threads: usize,
     /// QP solver of the rollouts.
-    #[arg(long, value_enum, default_value_t = SolverChoice::ActiveSet)]
-    solver: SolverChoice,
+    #[arg(long, value_enum, default_value_t = SolverArg::ActiveSet)]
+    solver: SolverArg,
     /// Cell configuration (default: the embedded config/cell.toml).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
 }
 
-pub fn run_twin_node(lcm_url: Option<&str>, args: &TwinArgs) -> anyhow::Result<()> {
+pub fn run_twin_node(global: &Global, args: &TwinArgs) -> anyhow::Result<()> {
     let cfg = load_config(args.config.as_ref())?;
-    let solver = solver_kind(args.solver);
-    let predictor = Predictor::new(&default_scene(), cfg, ur10e_model()?, args.threads, solver)?;
-    let lcm = hrc_bus::Lcm::new(lcm_url)?;
+    let predictor = Predictor::new(&default_scene(), cfg, ur10e_model()?, args.threads, args.solver.choice())?;
+    let bus = global.open(None)?;
     eprintln!(
-        "twin: answering {} on {} ({} threads)",
+        "twin: answering {} on {} ({} threads, bus {})",
         hrc_msgs::channels::PREDICTION_REQUEST,
         hrc_msgs::channels::PREDICTION_RESULT,
-        args.threads
+        args.threads,
+        bus.url
     );
-    let stop = std::sync::atomic::AtomicBool::new(false);
-    let stats = hrc_twin::twin_node::run_twin(&lcm, &predictor, &stop)?;
-    eprintln!("twin stopped: {stats:?}");
+    if let NodeReport::Twin(stats) = run_alone(&bus, Twin { predictor, clock: Clock::Wall })? {
+        eprintln!("twin stopped: {stats:?}");
+    }
     Ok(())
 }

@@ -3,18 +3,19 @@
 //! while it runs, and a summary. With `--lcm-url udpm://…` the run can be watched in
 //! `hrc spy` or recorded with `hrc log record`.
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::Instant;
 
 use anyhow::bail;
-use hrc_bus::Lcm;
-use hrc_control::{ControllerNode, HOME_Q_RAD, ur10e_model};
+use hrc_cell::harness::Composition;
+use hrc_cell::nodes::{NodeReport, Sim, sim_config};
+use hrc_config::{Clock, HOME_Q_RAD};
 use hrc_msgs::{channels, hrc};
-use hrc_twin::sim_node::{Pace, SimNodeConfig, run_sim};
+use hrc_node::{NodeContext, NodeKind, Shutdown};
 use hrc_twin::{Plant, PlantConfig};
 
-use crate::nodes::{PaceArg, SolverChoice, default_scene, load_config, solver};
+use crate::bus::{Global, stop_on_ctrl_c};
+use crate::nodes::{PaceArg, SolverArg, default_scene, load_config};
 
 #[derive(Debug, clap::Args)]
 pub struct ReachArgs {
@@ -31,8 +32,8 @@ pub struct ReachArgs {
     #[arg(long, default_value_t = 20.0)]
     timeout: f64,
     /// QP solver of the controller.
-    #[arg(long, value_enum, default_value_t = SolverChoice::ActiveSet)]
-    solver: SolverChoice,
+    #[arg(long, value_enum, default_value_t = SolverArg::ActiveSet)]
+    solver: SolverArg,
     /// Lockstep runs faster than real time; realtime paces the plant on the wall clock.
     #[arg(long, value_enum, default_value_t = PaceArg::Lockstep)]
     pace: PaceArg,
@@ -53,7 +54,18 @@ fn parse_xy(s: &str) -> Result<[f64; 2], String> {
     parse_floats::<2>(s)
 }
 
-pub fn run(lcm_url: Option<&str>, args: &ReachArgs) -> anyhow::Result<()> {
+/// What the run showed so far.
+#[derive(Debug, Default)]
+struct Progress {
+    reached_at: Option<f64>,
+    next_print: f64,
+    min_clearance: f64,
+    last_status: Option<hrc::ControlStatus>,
+    task_seen: bool,
+    contacts: usize,
+}
+
+pub fn run(global: &Global, args: &ReachArgs) -> anyhow::Result<()> {
     if !(args.timeout.is_finite() && args.timeout > 0.0) {
         bail!("--timeout must be a positive number of seconds");
     }
@@ -61,26 +73,15 @@ pub fn run(lcm_url: Option<&str>, args: &ReachArgs) -> anyhow::Result<()> {
     let task = hrc::ActiveTask { label: "reach".into(), ..hrc_control::position_task(1, args.goal, 0.01, args.speed) };
     // Checked before anything starts, with the controller's own rules.
     hrc_control::task_from_msg(&cfg, &task).map_err(|e| anyhow::anyhow!("{}", e.reason))?;
-    let lcm = Lcm::new(Some(lcm_url.unwrap_or("memq://")))?;
+    let bus = global.open(Some("memq://"))?;
+    let lcm = bus.lcm.clone();
     let statuses = lcm.subscribe::<hrc::ControlStatus>(channels::CONTROL_STATUS, 1 << 16)?;
-    let stop = Arc::new(AtomicBool::new(false));
-    let controller = {
-        let (lcm, stop, cfg, solver) = (lcm.clone(), stop.clone(), cfg.clone(), solver(args.solver));
-        std::thread::Builder::new().name("controller".into()).spawn(move || -> anyhow::Result<()> {
-            let mut node = ControllerNode::new(cfg, ur10e_model()?, solver)?;
-            hrc_control::run(&lcm, &mut node, &stop)?;
-            Ok(())
-        })?
-    };
+    let shutdown = Shutdown::new();
+    stop_on_ctrl_c(&shutdown)?;
+    // The task goes out as the decision layer would send it, signed if there is a key.
+    let publisher = NodeContext::new(&lcm, NodeKind::Voice, &shutdown, bus.key.clone());
     let mut plant = Plant::from_scene_file(&default_scene(), PlantConfig::ideal(), HOME_Q_RAD)?;
     plant.set_mocap_pose("turtlebot", [args.turtlebot[0], args.turtlebot[1], 0.096], [1.0, 0.0, 0.0, 0.0])?;
-    let sim_cfg = SimNodeConfig {
-        pace: if args.pace == PaceArg::Realtime { Pace::RealTime } else { Pace::Lockstep },
-        mocap_hz: 120.0,
-        robot_on_bus: true,
-        duration_s: Some(args.timeout),
-        command_timeout: Duration::from_millis(100),
-    };
     eprintln!(
         "reach: goal ({:.3}, {:.3}, {:.3}) m, TurtleBot at ({:.2}, {:.2}), speed {:.0} %, {:?} solver",
         args.goal[0],
@@ -92,32 +93,30 @@ pub fn run(lcm_url: Option<&str>, args: &ReachArgs) -> anyhow::Result<()> {
         args.solver
     );
     let started = Instant::now();
-    let mut reached_at = None;
-    let mut next_print = 0.0;
-    let mut min_clearance = f64::INFINITY;
-    let mut last_status: Option<hrc::ControlStatus> = None;
-    let mut published_task = false;
-    let mut contacts = 0usize;
-    let result = run_sim(&lcm, &mut plant, &sim_cfg, &stop, |p| {
-        if !published_task {
-            // The controller may subscribe after the first step; re-sent until seen.
-            let _ = lcm.publish(channels::ACTIVE_TASK, &task);
+    let progress = Arc::new(Mutex::new(Progress { min_clearance: f64::INFINITY, ..Progress::default() }));
+    let mut sim = Sim::new(plant, sim_config(args.pace.pace(), Some(args.timeout)));
+    let (seen, stop) = (progress.clone(), shutdown.clone());
+    sim.hook = Some(Box::new(move |p: &mut Plant| {
+        let mut g = seen.lock().unwrap_or_else(PoisonError::into_inner);
+        if !g.task_seen {
+            // Re-sent until the controller reports it.
+            let _ = publisher.publish(channels::ACTIVE_TASK, &task);
         }
-        contacts += p.arm_contacts().len();
+        g.contacts += p.arm_contacts().len();
         while let Some(Ok(s)) = statuses.try_recv() {
             let s = s.msg;
-            published_task |= s.task_id == task.task_id;
+            g.task_seen |= s.task_id == task.task_id;
             if s.qp_status == hrc::ControlStatus::QP_SOLVED {
-                min_clearance = min_clearance.min(s.min_clearance_m);
+                g.min_clearance = g.min_clearance.min(s.min_clearance_m);
             }
-            if s.task_reached && reached_at.is_none() {
-                reached_at = Some(p.time_s());
-                stop.store(true, Ordering::Relaxed);
+            if s.task_reached && g.reached_at.is_none() {
+                g.reached_at = Some(p.time_s());
+                stop.set();
             }
-            last_status = Some(s);
+            g.last_status = Some(s);
         }
-        if p.time_s() >= next_print {
-            if let Some(s) = &last_status {
+        if p.time_s() >= g.next_print {
+            if let Some(s) = &g.last_status {
                 eprintln!(
                     "  t {:5.2} s  error {:.3} m  clearance {:.3} m  qp {}  solve {:5.1} us{}",
                     p.time_s(),
@@ -128,33 +127,36 @@ pub fn run(lcm_url: Option<&str>, args: &ReachArgs) -> anyhow::Result<()> {
                     if s.stalled { "  (stalled)" } else { "" }
                 );
             }
-            next_print += 0.5;
+            g.next_print += 0.5;
         }
-    });
-    stop.store(true, Ordering::Relaxed);
-    let sim = result?;
-    controller.join().map_err(|_| anyhow::anyhow!("the controller thread panicked"))??;
-    let tcp = plant.tcp_world();
+    }));
+    let mut c = Composition::new(bus.key.clone());
+    c.add(hrc_cell::cell::controller(&cfg, args.solver.choice(), Clock::Wall)?);
+    c.add(sim);
+    let mut reports = c.run(&lcm, &shutdown)?;
+    let Some(NodeReport::Sim(sim)) = reports.take(NodeKind::Sim) else { bail!("the simulated robot did not report") };
+    let g = progress.lock().unwrap_or_else(PoisonError::into_inner);
+    let tcp = sim.plant.tcp_world();
     let err =
         ((tcp[0] - args.goal[0]).powi(2) + (tcp[1] - args.goal[1]).powi(2) + (tcp[2] - args.goal[2]).powi(2)).sqrt();
     println!("goal              ({:.3}, {:.3}, {:.3}) m", args.goal[0], args.goal[1], args.goal[2]);
     println!("final TCP         ({:.3}, {:.3}, {:.3}) m, {:.1} mm from the goal", tcp[0], tcp[1], tcp[2], err * 1e3);
-    match reached_at {
+    match g.reached_at {
         Some(t) => println!("reached           after {t:.2} s (simulated)"),
         None => println!("not reached       within {:.1} s (simulated)", args.timeout),
     }
     println!(
-        "min clearance     {min_clearance:.3} m (TurtleBot {} m, operator {} m required)",
-        cfg.obstacles[0].clearance_m, cfg.operator.separation_m
+        "min clearance     {:.3} m (TurtleBot {} m, operator {} m required)",
+        g.min_clearance, cfg.obstacles[0].clearance_m, cfg.operator.separation_m
     );
-    println!("arm contacts      {contacts} step(s)");
+    println!("arm contacts      {} step(s)", g.contacts);
     println!(
         "run               {} steps, {:.2} s wall ({:.1}x real time)",
-        sim.steps,
+        sim.stats.steps,
         started.elapsed().as_secs_f64(),
-        sim.sim_time_s / started.elapsed().as_secs_f64().max(1e-9)
+        sim.stats.sim_time_s / started.elapsed().as_secs_f64().max(1e-9)
     );
-    if reached_at.is_none() {
+    if g.reached_at.is_none() {
         std::process::exit(2);
     }
     Ok(())

@@ -5,11 +5,12 @@
 use std::time::Duration;
 
 use anyhow::bail;
-use hrc_bus::Lcm;
 use hrc_comms::intents::parse_text;
 use hrc_comms::sinks::is_robot_initiated;
 use hrc_comms::{Ask, BusGateway};
 use hrc_msgs::hrc;
+
+use crate::bus::Global;
 
 #[derive(Debug, clap::Args)]
 pub struct SayArgs {
@@ -58,10 +59,16 @@ fn print_reply(u: &hrc::RobotUtterance) {
     }
 }
 
-pub fn say(lcm_url: Option<&str>, args: &SayArgs) -> anyhow::Result<()> {
+/// A gateway for the text channel: its requests signed with the cell key, if any.
+fn gateway(global: &Global) -> anyhow::Result<(BusGateway, String)> {
+    let bus = global.open(None)?;
+    let signer = std::sync::Arc::new(hrc_bus::auth::Signer::new(hrc_node::random_id(), bus.key.clone()));
+    Ok((BusGateway::new(&bus.lcm, signer)?, bus.url))
+}
+
+pub fn say(global: &Global, args: &SayArgs) -> anyhow::Result<()> {
     let wait = timeout(args.timeout)?;
-    let lcm = Lcm::new(lcm_url)?;
-    let gateway = BusGateway::new(&lcm)?;
+    let (gateway, url) = gateway(global)?;
     let text = args.words.join(" ");
     match gateway.ask_blocking(&ask_for(&text), wait)? {
         Some(u) => {
@@ -70,9 +77,8 @@ pub fn say(lcm_url: Option<&str>, args: &SayArgs) -> anyhow::Result<()> {
         }
         None => {
             eprintln!(
-                "no reply within {:.1} s: is `hrc up` (or the decision node) running on the same bus ({})?",
-                args.timeout,
-                lcm_url.unwrap_or("liblcm's default")
+                "no reply within {:.1} s: is `hrc up` (or `hrc voice`) running on the same bus ({url}) with the same key?",
+                args.timeout
             );
             std::process::exit(3);
         }
@@ -92,11 +98,10 @@ fn history_path(arg: Option<&str>) -> Option<std::path::PathBuf> {
     }
 }
 
-pub fn shell(lcm_url: Option<&str>, args: &ShellArgs) -> anyhow::Result<()> {
+pub fn shell(global: &Global, args: &ShellArgs) -> anyhow::Result<()> {
     use rustyline::error::ReadlineError;
     let wait = timeout(args.timeout)?;
-    let lcm = Lcm::new(lcm_url)?;
-    let gateway = BusGateway::new(&lcm)?;
+    let (gateway, _) = gateway(global)?;
     let mut editor = rustyline::DefaultEditor::new()?;
     let history = history_path(args.history.as_deref());
     if let Some(h) = &history {

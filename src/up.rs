@@ -1,47 +1,30 @@
-//! `hrc up`: the whole cell in one process on one bus — the simulated UR10e and mocap,
-//! the live controller, the twin, the decision layer, the voice endpoint and the speech
-//! sinks — on the embedded default job (the paper's). With `--scripted` a simulated
-//! operator runs the job by talking to the endpoint over HTTP; without it the operator
-//! uses `hrc shell`, `hrc say` or a real Echo.
+//! `hrc up`: the whole cell in one process on one bus — the robot (the simulated UR10e
+//! and its mocap, or a UR10e over RTDE and Motive over NatNet), the live controller,
+//! the twin, the decision layer, the voice endpoint and the speech sinks — on the
+//! embedded default job (the paper's). With `--scripted` a simulated operator runs the
+//! job by talking to the endpoint over HTTP; without it the operator uses `hrc shell`,
+//! `hrc say` or a real Echo. A cell file (`--cell FILE`) says the same as the flags for
+//! a real cell, and which of the nodes run in this process.
 
-use std::net::SocketAddr;
+use std::net::Ipv4Addr;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration;
+use std::sync::atomic::Ordering;
 
 use anyhow::{Context, bail};
-use hrc_bus::Lcm;
-use hrc_cell::cell::{CellOptions, run_cell};
+use hrc_bus::auth::CellKey;
+use hrc_cell::cell::{CellOptions, Mocap, Robot, run_cell};
+use hrc_cell::cellfile::CellFile;
 use hrc_cell::operator::{OperatorScript, Transcript};
-use hrc_comms::signer::LocalSigner;
-use hrc_comms::sinks::{ConsoleSink, EspeakSink, HomeAssistantSink, SpeechSink};
-use hrc_decision::Mode;
-use hrc_twin::job::ScenarioMode;
-use hrc_twin::sim_node::Pace;
+use hrc_node::{NodeKind, Shutdown};
+use hrc_sim::SimRtdeRobot;
 
-use crate::nodes::{PaceArg, default_scene, load_config, load_job_scenario};
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum ModeArg {
-    /// Check, explain, propose (the paper's architecture).
-    Bidirectional,
-    /// Execute blindly; a blocked task stops the robot without a word.
-    OneWay,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum SpeechArg {
-    /// Print robot-initiated speech on standard error.
-    Console,
-    /// Speak it with espeak-ng (or write WAV files with --speech-wav-dir).
-    Espeak,
-    /// Send it to Home Assistant's notify service (an Echo through Alexa Media Player);
-    /// the access token comes from HRC_HA_TOKEN.
-    HomeAssistant,
-    /// Do not speak it.
-    None,
-}
+use crate::bridge::{NatNetTarget, TransportArg, ur_config};
+use crate::bus::{Global, stop_on_ctrl_c};
+use crate::nodes::{PaceArg, load_config, load_job_scenario};
+use crate::voice::{
+    ModeArg, SpeechArg, VoiceOptions, endpoint_config, mode, mode_name, print_summary, sink, verification,
+};
 
 #[derive(Debug, clap::Args)]
 pub struct UpArgs {
@@ -51,30 +34,32 @@ pub struct UpArgs {
     /// Decision mode (default: the scenario's).
     #[arg(long, value_enum)]
     mode: Option<ModeArg>,
-    /// Address of the Alexa skill endpoint (put a TLS-terminating tunnel in front of it
-    /// for a real Echo).
-    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:8080")]
-    voice_listen: SocketAddr,
+    /// Cell configuration (default: the embedded config/cell.toml).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// A cell file (see config/cell-ur10e.toml): which nodes run here, the robot's and
+    /// Motive's addresses, the bus, the calibration and the voice settings, instead of
+    /// the flags.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["robot", "mocap", "scenario", "mode", "config"])]
+    cell: Option<PathBuf>,
+    /// The robot: `sim` (the simulated UR10e) or `ur:HOST[:PORT]` (a UR10e over RTDE,
+    /// port 30004 by default; the program goes to port 30003).
+    #[arg(long, value_name = "sim|ur:HOST[:PORT]", default_value = "sim")]
+    robot: String,
+    /// The mocap: `sim` (the simulated robot's) or `natnet:SERVER[,LOCAL]` (Motive at
+    /// SERVER, seen from this machine's LOCAL address; multicast or unicast as Motive
+    /// says).
+    #[arg(long, value_name = "sim|natnet:SERVER[,LOCAL]", default_value = "sim")]
+    mocap: String,
+    /// With --mocap natnet: the calibration (capture frame to world, Motive names to
+    /// scene names; see `hrc bridge natnet --help`).
+    #[arg(long, value_name = "FILE")]
+    calibration: Option<PathBuf>,
     /// Also serve the simulated robot's state over RTDE here (e.g. 127.0.0.1:30004, as a
     /// UR10e controller does), read-only: ur_rtde's RTDEReceiveInterface or any RTDE
     /// client can watch the cell's arm.
     #[arg(long, value_name = "ADDR")]
     rtde_listen: Option<String>,
-    /// Serve HTTPS with this PEM certificate chain (with --tls-key).
-    #[arg(long, value_name = "FILE")]
-    tls_cert: Option<PathBuf>,
-    /// The PEM private key of --tls-cert.
-    #[arg(long, value_name = "FILE")]
-    tls_key: Option<PathBuf>,
-    /// Skill ids the endpoint accepts (comma-separated or repeated).
-    #[arg(long = "skill-id", env = "HRC_SKILL_ID", value_delimiter = ',', value_name = "ID")]
-    skill_ids: Vec<String>,
-    /// PEM bundle of trusted roots for Alexa's certificate chains (default: the system's).
-    #[arg(long, value_name = "FILE")]
-    trust_roots: Option<PathBuf>,
-    /// Accept unsigned requests. For local testing only: every request logs a warning.
-    #[arg(long)]
-    insecure_skip_verification: bool,
     /// Add a simulated operator that runs the job through the endpoint over HTTP. Its
     /// requests are signed by a throw-away local CA that only this run trusts.
     #[arg(long)]
@@ -85,24 +70,10 @@ pub struct UpArgs {
     /// The scripted operator's reaction time, s.
     #[arg(long, default_value_t = 1.0, requires = "scripted")]
     reaction: f64,
-    /// Robot-initiated speech.
-    #[arg(long, value_enum, default_value_t = SpeechArg::Console)]
-    speech: SpeechArg,
-    /// With --speech espeak: write one WAV file per utterance here instead of playing.
-    #[arg(long, value_name = "DIR")]
-    speech_wav_dir: Option<PathBuf>,
-    /// With --speech home-assistant: Home Assistant's address.
-    #[arg(long, value_name = "URL", default_value = "http://127.0.0.1:8123")]
-    ha_url: String,
-    /// With --speech home-assistant: the notify service.
-    #[arg(long, value_name = "SERVICE", default_value = "alexa_media")]
-    ha_service: String,
-    /// With --speech home-assistant: the target entities (comma-separated).
-    #[arg(long, value_name = "ENTITY", value_delimiter = ',')]
-    ha_target: Vec<String>,
-    /// With --speech home-assistant: the message type (announce or tts).
-    #[arg(long, value_name = "TYPE", default_value = "announce")]
-    ha_type: String,
+    /// With --scripted: print the job summary as one JSON object (from the bus, as
+    /// `hrc operator --json` does).
+    #[arg(long, requires = "scripted")]
+    json: bool,
     /// Realtime paces the plant on the wall clock; lockstep runs as fast as the
     /// controller answers.
     #[arg(long, value_enum, default_value_t = PaceArg::Realtime)]
@@ -113,108 +84,161 @@ pub struct UpArgs {
     /// Worker threads of the twin.
     #[arg(long, default_value_t = 2)]
     twin_threads: usize,
+    #[command(flatten)]
+    voice: VoiceOptions,
 }
 
-struct Verification {
-    verifier: Option<Arc<hrc_alexa_verify::Verifier>>,
-    signer: Option<Arc<LocalSigner>>,
-    what: String,
-}
-
-fn verification(args: &UpArgs) -> anyhow::Result<Verification> {
-    if args.insecure_skip_verification {
-        return Ok(Verification { verifier: None, signer: None, what: "OFF (--insecure-skip-verification)".into() });
+/// `ur:HOST[:PORT]` as the bridge's settings (`None` for `sim`).
+fn robot_arg(s: &str) -> anyhow::Result<Option<hrc_bridge::ur::UrBridgeConfig>> {
+    if s == "sim" {
+        return Ok(None);
     }
-    if args.scripted {
-        let dir = std::env::temp_dir().join(format!("hrc-local-signer-{}", std::process::id()));
-        let signer = LocalSigner::generate(&dir, "amzn1.ask.skill.hrc-scripted")
-            .map_err(|e| anyhow::anyhow!("{e}"))
-            .context("making the scripted operator's signing certificate")?;
-        let _ = std::fs::remove_dir_all(&dir);
-        let verifier = signer.verifier().map_err(|e| anyhow::anyhow!("{e}"))?;
-        return Ok(Verification {
-            verifier: Some(Arc::new(verifier)),
-            signer: Some(Arc::new(signer)),
-            what: "on; trusting only this run's local signer (scripted operator)".into(),
-        });
-    }
-    if args.skill_ids.is_empty() {
-        bail!(
-            "request verification needs the skill id: pass --skill-id amzn1.ask.skill.… (or set HRC_SKILL_ID); \
-             for local testing only, --insecure-skip-verification"
-        );
-    }
-    let roots = match &args.trust_roots {
-        Some(p) => hrc_alexa_verify::load_trust_roots_file(p)?,
-        None => hrc_alexa_verify::load_system_trust_roots()?,
+    let Some(rest) = s.strip_prefix("ur:") else { bail!("--robot {s:?}: expected sim or ur:HOST[:PORT]") };
+    let (host, port) = match rest.rsplit_once(':') {
+        Some((h, p)) if !h.is_empty() => {
+            (h, p.parse::<u16>().ok().filter(|p| *p > 0).with_context(|| format!("--robot {s:?}: bad port {p:?}"))?)
+        }
+        _ => (rest, hrc_rtde::client::RTDE_PORT),
     };
-    let fetcher = hrc_alexa_verify::HttpsFetcher::new(&roots)?;
-    let cfg = hrc_alexa_verify::VerifierConfig::new(args.skill_ids.clone(), roots);
-    let verifier = hrc_alexa_verify::Verifier::new(cfg, Arc::new(fetcher))?;
-    Ok(Verification {
-        verifier: Some(Arc::new(verifier)),
-        signer: None,
-        what: format!("on; skill id {}", args.skill_ids.join(", ")),
-    })
+    Ok(Some(ur_config(host, port, hrc_rtde::script::REALTIME_PORT, true, 1.0, 1.0)?))
 }
 
-fn sink(args: &UpArgs) -> anyhow::Result<Option<Box<dyn SpeechSink>>> {
-    Ok(match args.speech {
-        SpeechArg::None => None,
-        SpeechArg::Console => Some(Box::new(ConsoleSink)),
-        SpeechArg::Espeak => Some(Box::new(
-            EspeakSink::new("espeak-ng".into(), args.speech_wav_dir.clone()).map_err(|e| anyhow::anyhow!("{e}"))?,
-        )),
-        SpeechArg::HomeAssistant => Some(Box::new(
-            HomeAssistantSink::new(&args.ha_url, &args.ha_service, args.ha_target.clone(), &args.ha_type)
-                .map_err(|e| anyhow::anyhow!("{e}"))?,
-        )),
-    })
+/// `natnet:SERVER[,LOCAL]` as the bridge's target (`None` for `sim`).
+fn mocap_arg(s: &str) -> anyhow::Result<Option<NatNetTarget>> {
+    if s == "sim" {
+        return Ok(None);
+    }
+    let Some(rest) = s.strip_prefix("natnet:") else { bail!("--mocap {s:?}: expected sim or natnet:SERVER[,LOCAL]") };
+    let (server, local) = rest.split_once(',').unwrap_or((rest, "0.0.0.0"));
+    let ip = |v: &str, what: &str| {
+        v.parse::<Ipv4Addr>().with_context(|| format!("--mocap {s:?}: {what} {v:?} is not an IPv4 address"))
+    };
+    Ok(Some(NatNetTarget::new(ip(server, "server")?, ip(local, "local address")?)))
 }
 
-pub fn run(lcm_url: Option<&str>, args: &UpArgs) -> anyhow::Result<()> {
+/// The speech option of a cell file.
+fn speech_of(name: &str) -> SpeechArg {
+    match name {
+        "espeak" => SpeechArg::Espeak,
+        "home-assistant" => SpeechArg::HomeAssistant,
+        "none" => SpeechArg::None,
+        _ => SpeechArg::Console,
+    }
+}
+
+pub fn run(global: &Global, args: &UpArgs) -> anyhow::Result<()> {
     if !(args.timeout.is_finite() && args.timeout > 0.0) {
         bail!("--timeout must be a positive number of seconds");
     }
     if !(args.reaction.is_finite() && args.reaction >= 0.0) {
         bail!("--reaction must be a non-negative number of seconds");
     }
-    let scenario = load_job_scenario(args.scenario.as_ref())?;
-    let mode = match args.mode {
-        Some(ModeArg::OneWay) => Mode::OneWay,
-        Some(ModeArg::Bidirectional) => Mode::Bidirectional,
-        None => match scenario.mode().map_err(|e| anyhow::anyhow!("{}: {e}", scenario.name))? {
-            ScenarioMode::OneWay => Mode::OneWay,
-            ScenarioMode::Bidirectional => Mode::Bidirectional,
-        },
+    let file = args.cell.as_ref().map(|p| CellFile::read(p)).transpose()?;
+    // What the cell file says, else the flags.
+    let (scenario_path, config_path, mode_arg) = match &file {
+        Some(f) => (
+            f.cell.job.clone(),
+            f.cell.config.clone(),
+            f.cell.mode.as_deref().map(|m| if m == "one-way" { ModeArg::OneWay } else { ModeArg::Bidirectional }),
+        ),
+        None => (args.scenario.clone(), args.config.clone(), args.mode),
     };
-    let cfg = load_config(None)?;
-    let verification = verification(args)?;
-    let sink = sink(args)?;
-    let tls = match (&args.tls_cert, &args.tls_key) {
-        (Some(c), Some(k)) => {
-            Some(hrc_comms::tls_config(c, k).map_err(|e| anyhow::anyhow!("--tls-cert/--tls-key: {e}"))?)
+    let mut voice = args.voice.clone();
+    if let Some(v) = file.as_ref().and_then(|f| f.voice.as_ref()) {
+        voice.voice_listen = v.listen;
+        voice.skill_ids.clone_from(&v.skill_id);
+        voice.trust_roots.clone_from(&v.trust_roots);
+        voice.tls_cert.clone_from(&v.tls_cert);
+        voice.tls_key.clone_from(&v.tls_key);
+        voice.speech = speech_of(&v.speech);
+        if let Some(u) = &v.ha_url {
+            voice.ha_url.clone_from(u);
         }
-        (None, None) => None,
-        _ => bail!("give both --tls-cert and --tls-key, or neither"),
+        if let Some(svc) = &v.ha_service {
+            voice.ha_service.clone_from(svc);
+        }
+        voice.ha_target.clone_from(&v.ha_target);
+    }
+    let (ur, natnet) = match &file {
+        Some(f) => (
+            f.robot.as_ref().map(|r| ur_config(&r.host, r.rtde_port, r.script_port, r.upload, 1.0, 1.0)).transpose()?,
+            f.mocap
+                .as_ref()
+                .map(|m| NatNetTarget {
+                    command_port: m.command_port,
+                    data_port: m.data_port,
+                    transport: match m.transport.as_str() {
+                        "unicast" => TransportArg::Unicast,
+                        "multicast" => TransportArg::Multicast,
+                        _ => TransportArg::Follow,
+                    },
+                    multicast_group: m.multicast_group,
+                    calibration: m.calibration.clone(),
+                    ..NatNetTarget::new(m.server, m.local)
+                })
+                .map(|t| t.config())
+                .transpose()?,
+        ),
+        None => (
+            robot_arg(&args.robot)?,
+            mocap_arg(&args.mocap)?
+                .map(|mut t| {
+                    t.calibration.clone_from(&args.calibration);
+                    t.config()
+                })
+                .transpose()?,
+        ),
     };
-    let listener = std::net::TcpListener::bind(args.voice_listen)
-        .with_context(|| format!("cannot listen on {} (--voice-listen)", args.voice_listen))?;
+    if ur.is_some() && natnet.is_none() {
+        bail!("a real robot needs a real capture system: add --mocap natnet:SERVER[,LOCAL]");
+    }
+    if ur.is_some() && args.rtde_listen.is_some() {
+        bail!("--rtde-listen serves the simulated robot's RTDE; with --robot ur the robot serves its own");
+    }
+    let scenario = load_job_scenario(scenario_path.as_ref())?;
+    let mode = mode(mode_arg, &scenario)?;
+    let cfg = load_config(config_path.as_ref())?;
+    let verification = verification(&voice, args.scripted)?;
+    let endpoint_cfg = endpoint_config(&voice, &verification)?;
+    let sink = sink(&voice)?;
+    let listener = std::net::TcpListener::bind(voice.voice_listen)
+        .with_context(|| format!("cannot listen on {} (--voice-listen)", voice.voice_listen))?;
     let endpoint = listener.local_addr()?;
     // Scripted, nothing needs to leave the process; otherwise the shell, lcm-spy and the
-    // other tools reach the cell on liblcm's default bus.
-    let lcm_url = lcm_url.or(args.scripted.then_some("memq://"));
-    let lcm = Lcm::new(lcm_url)?;
-    let stop = Arc::new(AtomicBool::new(false));
+    // other tools reach the cell on the bus.
+    let file_global;
+    let global = match &file {
+        Some(f) => {
+            file_global = Global {
+                lcm_url: global.lcm_url.clone().or_else(|| f.bus.url.clone()),
+                key: global.key.clone().or_else(|| f.bus.key.clone()),
+            };
+            &file_global
+        }
+        None => global,
+    };
+    let default_url = args.scripted.then_some("memq://");
+    let url = global.url(default_url);
+    // A scripted run on memq is this process alone: it signs with a key of its own.
+    let (lcm, key) = if url.starts_with("memq") && global.key.is_none() {
+        (hrc_bus::Lcm::new(Some(&url))?, Some(Arc::new(CellKey::generate()?.0)))
+    } else {
+        let b = global.open(default_url)?;
+        (b.lcm, b.key)
+    };
+    let shutdown = Shutdown::new();
     let transcript = Arc::new(Transcript::new(true));
     eprintln!(
-        "up: job {:?}, {} tasks, {} mode; voice endpoint {}://{endpoint}/ (verification {}); bus {}",
+        "up: job {:?}, {} tasks, {} mode; voice endpoint {}://{endpoint}/ (verification {}); bus {url}{}",
         scenario.name,
         scenario.tasks.len(),
-        if mode == Mode::OneWay { "one-way" } else { "bidirectional" },
-        if tls.is_some() { "https" } else { "http" },
+        mode_name(mode),
+        if endpoint_cfg.tls.is_some() { "https" } else { "http" },
         verification.what,
-        lcm_url.unwrap_or("liblcm's default (udpm)")
+        match &key {
+            Some(k) => format!(", cell key {}", k.fingerprint()),
+            None => String::new(),
+        }
     );
     let scripted = args.scripted.then(|| {
         let script = OperatorScript {
@@ -228,70 +252,83 @@ pub fn run(lcm_url: Option<&str>, args: &UpArgs) -> anyhow::Result<()> {
     });
     if !args.scripted {
         eprintln!("up: waiting for the operator (hrc shell, hrc say, or an Echo); Ctrl-C ends the run");
-        let stop = stop.clone();
-        std::thread::Builder::new().name("ctrl-c".into()).spawn(move || {
-            let rt = tokio::runtime::Builder::new_current_thread().enable_all().build();
-            if let Ok(rt) = rt {
-                rt.block_on(async {
-                    tokio::select! {
-                        _ = tokio::signal::ctrl_c() => {}
-                        _ = async { while !stop.load(Ordering::Relaxed) { tokio::time::sleep(Duration::from_millis(50)).await } } => {}
-                    }
-                });
-            }
-            stop.store(true, Ordering::Relaxed);
-        })?;
     }
-    let endpoint_cfg = {
-        let mut e = hrc_comms::EndpointConfig::new(verification.verifier.clone());
-        e.tls = tls;
-        e
-    };
+    stop_on_ctrl_c(&shutdown)?;
     let mut opts = CellOptions::new(scenario, mode, endpoint_cfg, listener)?;
-    opts.scene = default_scene();
     opts.cfg = cfg.clone();
-    opts.pace = if args.pace == PaceArg::Realtime { Pace::RealTime } else { Pace::Lockstep };
     opts.twin_threads = args.twin_threads;
     opts.sink = sink;
     opts.scripted = scripted;
-    if let Some(addr) = &args.rtde_listen {
-        let r = hrc_bridge::sim_robot::SimRtdeRobot::bind(addr, None, false)?;
-        eprintln!("simulated UR10e: RTDE on {} (read-only)", r.rtde_addr());
-        opts.rtde = Some(r);
+    opts.transcript = transcript;
+    opts.key = key;
+    match ur {
+        Some(ur) => {
+            opts.robot = Robot::Ur(ur);
+            opts.nodes = vec![NodeKind::BridgeUr, NodeKind::Controller, NodeKind::Twin, NodeKind::Voice];
+        }
+        None => {
+            let rtde = match &args.rtde_listen {
+                Some(addr) => {
+                    let r = SimRtdeRobot::bind(addr, None, false)?;
+                    eprintln!("simulated UR10e: RTDE on {} (read-only)", r.rtde_addr());
+                    Some(Box::new(r))
+                }
+                None => None,
+            };
+            opts.robot = Robot::Sim { plant: hrc_twin::PlantConfig::ideal(), pace: args.pace.pace(), rtde };
+        }
+    }
+    if let Some(n) = natnet {
+        opts.mocap = Mocap::NatNet(Box::new(n));
+        opts.nodes.push(NodeKind::BridgeNatnet);
+    }
+    if let Some(f) = &file {
+        opts.nodes.clone_from(&f.nodes);
     }
     let name = opts.scenario.name.clone();
-    let report = run_cell(opts, &lcm, &stop, &transcript)?;
-    let (st, done) = (&report.stats, &report.done);
-    println!("job summary");
-    println!("  job               {name} ({})", if mode == Mode::OneWay { "one-way" } else { "bidirectional" });
-    println!(
-        "  tasks done        {} of {} ({} skipped)",
-        done.iter().filter(|d| **d).count(),
-        done.len(),
-        st.tasks_skipped
-    );
-    println!("  twin checks       {}, proposals {}", st.checks, st.proposals);
-    println!("  relaxations       {} accepted, {} rejected", st.relaxations_accepted, st.proposals_rejected);
-    println!("  failed motions    {}", st.failures);
-    println!("  time              {:.1} s wall, {:.1} s simulated", report.wall_s, report.sim.sim_time_s);
-    println!(
-        "  min clearance     {:.3} m (TurtleBot nominal {} m, floor {} m; operator {} m)",
-        report.min_clearance_m,
-        cfg.obstacles[0].clearance_m,
-        cfg.obstacles[0].min_clearance_m,
-        cfg.operator.separation_m
-    );
-    println!("  arm contacts      {} step(s)", report.contact_steps);
-    println!(
-        "  endpoint          {} answered, {} refused, {} reply timeouts",
-        report.endpoint.answered.load(Ordering::Relaxed),
-        report.endpoint.refused.load(Ordering::Relaxed),
-        report.endpoint.reply_timeouts.load(Ordering::Relaxed)
-    );
-    match report.operator {
-        None => Ok(()),
-        Some(Err(e)) => bail!("the scripted operator failed: {e}"),
-        Some(Ok(r)) => {
+    let report = run_cell(opts, &lcm, &shutdown)?;
+    if args.json {
+        if let Some(op) = &report.operator {
+            println!("{}", serde_json::to_string_pretty(&op.summary.to_json())?);
+        }
+    } else {
+        println!("job summary");
+        println!("  job               {name} ({})", mode_name(mode));
+        if let Some(d) = &report.decision {
+            let st = &d.stats;
+            println!(
+                "  tasks done        {} of {} ({} skipped)",
+                d.done.iter().filter(|x| **x).count(),
+                d.done.len(),
+                st.tasks_skipped
+            );
+            println!("  twin checks       {}, proposals {}", st.checks, st.proposals);
+            println!("  relaxations       {} accepted, {} rejected", st.relaxations_accepted, st.proposals_rejected);
+            println!("  failed motions    {}", st.failures);
+        }
+        match &report.sim {
+            Some(sim) => println!("  time              {:.1} s wall, {:.1} s simulated", report.wall_s, sim.sim_time_s),
+            None => println!("  time              {:.1} s wall", report.wall_s),
+        }
+        println!(
+            "  min clearance     {:.3} m seen on the bus (TurtleBot nominal {} m, floor {} m); operator {:.3} m (at least {} m)",
+            report.min_clearance_m,
+            cfg.obstacles[0].clearance_m,
+            cfg.obstacles[0].min_clearance_m,
+            report.min_operator_distance_m,
+            cfg.operator.separation_m
+        );
+        if report.sim.is_some() {
+            println!("  arm contacts      {} step(s)", report.contact_steps);
+        }
+        println!(
+            "  endpoint          {} answered, {} refused, {} reply timeouts",
+            report.endpoint.answered.load(Ordering::Relaxed),
+            report.endpoint.refused.load(Ordering::Relaxed),
+            report.endpoint.reply_timeouts.load(Ordering::Relaxed)
+        );
+        if let Some(op) = &report.operator {
+            let r = &op.result;
             let mut ms = r.http_ms.clone();
             ms.sort_by(f64::total_cmp);
             println!(
@@ -303,11 +340,14 @@ pub fn run(lcm_url: Option<&str>, args: &UpArgs) -> anyhow::Result<()> {
                 r.rejected,
                 r.given_up
             );
-            if !r.job_ended {
-                eprintln!("up: the job did not reach its end");
-                std::process::exit(2);
-            }
-            Ok(())
+            print_summary(&op.summary);
         }
     }
+    if let Some(op) = &report.operator
+        && !op.result.job_ended
+    {
+        eprintln!("up: the job did not reach its end");
+        std::process::exit(2);
+    }
+    Ok(())
 }

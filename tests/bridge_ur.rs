@@ -9,14 +9,16 @@ use std::sync::{Arc, Mutex};
 use std::thread;
 use std::time::{Duration, Instant};
 
-use hrc_bridge::sim_robot::SimRtdeRobot;
-use hrc_bridge::ur::{UrBridgeConfig, run};
+use hrc_bridge::ur::UrBridgeConfig;
 use hrc_bus::{Lcm, now_utime};
-use hrc_cell::cell::serve_rtde;
+use hrc_cell::harness::Composition;
+use hrc_cell::nodes::{NodeReport, UrBridge};
 use hrc_msgs::{channels, hrc};
+use hrc_node::{NodeKind, Shutdown};
+use hrc_sim::{SimRtdeRobot, serve_rtde};
 use hrc_twin::{Plant, PlantConfig};
 
-const HOME: [f64; 6] = hrc_control::HOME_Q_RAD;
+const HOME: [f64; 6] = hrc_config::HOME_Q_RAD;
 const PROTECTIVE_STOP: i32 = 3;
 
 struct Shared {
@@ -142,11 +144,10 @@ fn the_bridge_drives_the_simulated_robot_over_rtde() {
         timeout: Duration::from_secs(1),
         retry: Duration::from_millis(200),
     };
-    let stop = Arc::new(AtomicBool::new(false));
-    let bridge = {
-        let (lcm, stop) = (lcm.clone(), stop.clone());
-        thread::spawn(move || run(&lcm, &cfg, &stop))
-    };
+    let stop = Shutdown::new();
+    let mut c = Composition::new(None);
+    c.add(UrBridge { cfg });
+    let bridge = c.start(&lcm, &stop).expect("the bridge starts");
 
     // Connected, program running, forwarding.
     let s = wait_status(&statuses, Duration::from_secs(10), |s| s.forwarding).expect("forwarding within 10 s");
@@ -284,8 +285,10 @@ fn the_bridge_drives_the_simulated_robot_over_rtde() {
     );
     assert_eq!(back.decode_errors, 0);
 
-    stop.store(true, Ordering::Relaxed);
-    let stats = bridge.join().expect("bridge thread").expect("bridge ran");
+    stop.set();
+    let Some(NodeReport::BridgeUr(stats)) = bridge.join().expect("bridge ran").take(NodeKind::BridgeUr) else {
+        panic!("the bridge reports")
+    };
     shared.stop.store(true, Ordering::Relaxed);
     robot.join().expect("robot thread");
     assert!(stats.connects >= 2, "{stats:?}");

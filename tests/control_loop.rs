@@ -2,19 +2,20 @@
 //! a pick location, stops at the TurtleBot's clearance, and stops when the state stream
 //! stops.
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
 use std::thread;
 use std::time::{Duration, Instant};
 
 use hrc_bus::Lcm;
-use hrc_cbf::ActiveSetSolver;
-use hrc_control::{CellConfig, ControllerNode, ur10e_model};
+use hrc_cell::harness::Composition;
+use hrc_cell::nodes::{Sim, sim_config};
+use hrc_config::{CellConfig, Clock, SolverChoice};
 use hrc_msgs::{channels, hrc};
-use hrc_twin::sim_node::{Pace, SimNodeConfig, run_sim};
+use hrc_node::Shutdown;
+use hrc_sim::Pace;
 use hrc_twin::{Plant, PlantConfig};
 
-const HOME: [f64; 6] = hrc_control::HOME_Q_RAD;
+const HOME: [f64; 6] = hrc_config::HOME_Q_RAD;
 
 fn scene() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/mjcf/scene.xml")
@@ -24,19 +25,12 @@ fn task(id: i64, goal: [f64; 3]) -> hrc::ActiveTask {
     hrc_control::position_task(id, goal, 0.01, 1.0)
 }
 
-/// The controller node on its own thread, with `goal` as its task, until `stop`.
-fn spawn_controller(lcm: &Lcm, stop: &Arc<AtomicBool>, goal: [f64; 3]) -> thread::JoinHandle<hrc_control::RunStats> {
-    let (lcm, stop) = (lcm.clone(), stop.clone());
-    thread::spawn(move || {
-        let mut node = ControllerNode::new(
-            CellConfig::default_cell().expect("valid"),
-            ur10e_model().expect("urdf"),
-            Box::new(ActiveSetSolver::new(16, 128)),
-        )
-        .expect("node");
-        node.on_task(&task(1, goal)).expect("valid task");
-        hrc_control::run(&lcm, &mut node, &stop).expect("controller runs")
-    })
+/// The controller node with `goal` as its task.
+fn controller(goal: [f64; 3], clock: Clock) -> hrc_cell::nodes::Controller {
+    let cfg = CellConfig::default_cell().expect("valid");
+    let mut c = hrc_cell::cell::controller(&cfg, SolverChoice::ActiveSet, clock).expect("controller");
+    c.node.on_task(&task(1, goal)).expect("valid task");
+    c
 }
 
 struct Run {
@@ -50,25 +44,27 @@ struct Run {
 /// the TurtleBot at `turtlebot`.
 fn closed_loop(goal: [f64; 3], turtlebot: [f64; 3], sim_s: f64) -> Run {
     let lcm = Lcm::new(Some("memq://")).expect("memq");
-    let stop = Arc::new(AtomicBool::new(false));
+    let shutdown = Shutdown::new();
     let status = lcm.subscribe::<hrc::ControlStatus>(channels::CONTROL_STATUS, 100_000).expect("subscribe");
-    let controller = spawn_controller(&lcm, &stop, goal);
     let mut plant = Plant::from_scene_file(&scene(), PlantConfig::ideal(), HOME).expect("scene");
     plant.set_mocap_pose("turtlebot", turtlebot, [1.0, 0.0, 0.0, 0.0]).expect("mocap body");
-    let cfg = SimNodeConfig {
-        pace: Pace::Lockstep,
-        mocap_hz: 120.0,
-        robot_on_bus: true,
-        duration_s: Some(sim_s),
-        command_timeout: Duration::from_millis(200),
+    let contacts = Arc::new(Mutex::new(0usize));
+    let mut sim = Sim::new(plant, sim_config(Pace::Lockstep, Some(sim_s)));
+    let counted = contacts.clone();
+    sim.hook = Some(Box::new(move |p: &mut Plant| {
+        *counted.lock().unwrap_or_else(PoisonError::into_inner) +=
+            p.arm_contacts().iter().filter(|(_, o)| o == "turtlebot").count()
+    }));
+    let mut c = Composition::new(None);
+    c.add(controller(goal, Clock::Wall));
+    c.add(sim);
+    let mut reports = c.run(&lcm, &shutdown).expect("the cell runs");
+    let Some(hrc_cell::nodes::NodeReport::Sim(sim)) = reports.take(hrc_node::NodeKind::Sim) else {
+        panic!("the simulated robot reports")
     };
-    let mut contacts = 0;
-    let stats = run_sim(&lcm, &mut plant, &cfg, &stop, |p| {
-        contacts += p.arm_contacts().iter().filter(|(_, o)| o == "turtlebot").count()
-    })
-    .expect("sim runs");
-    stop.store(true, Ordering::Relaxed);
-    controller.join().expect("controller thread");
+    let stats = sim.stats;
+    let plant = sim.plant;
+    let contacts = *contacts.lock().unwrap_or_else(PoisonError::into_inner);
     assert!(stats.commands as f64 > 0.95 * stats.steps as f64, "{stats:?}");
     let mut reached_at_s = None;
     let mut min_clearance_m = f64::INFINITY;
@@ -131,22 +127,24 @@ fn a_turtlebot_on_the_goal_stops_the_arm_at_its_clearance() {
 #[test]
 fn the_arm_stops_when_states_stop() {
     let lcm = Lcm::new(Some("memq://")).expect("memq");
-    let stop = Arc::new(AtomicBool::new(false));
     let cmds = lcm.subscribe::<hrc::JointVelocityCommand>(channels::JOINT_VELOCITY_COMMAND, 10_000).expect("subscribe");
-    let controller = spawn_controller(&lcm, &stop, [-0.6, -0.4, 0.1]);
-    let mut plant = Plant::from_scene_file(&scene(), PlantConfig::ideal(), HOME).expect("scene");
-    let cfg = SimNodeConfig {
-        pace: Pace::RealTime,
-        mocap_hz: 120.0,
-        robot_on_bus: true,
-        duration_s: Some(0.5),
-        command_timeout: Duration::from_millis(20),
-    };
-    run_sim(&lcm, &mut plant, &cfg, &stop, |_| {}).expect("sim");
+    // The controller and the robot as two compositions on one bus: the robot ends on its
+    // own after 0.5 s, the controller goes on.
+    let (stop_controller, stop_sim) = (Shutdown::new(), Shutdown::new());
+    let mut c = Composition::new(None);
+    c.add(controller([-0.6, -0.4, 0.1], Clock::Wall));
+    let controller = c.start(&lcm, &stop_controller).expect("controller up");
+    let plant = Plant::from_scene_file(&scene(), PlantConfig::ideal(), HOME).expect("scene");
+    let mut s = Composition::new(None);
+    s.add(Sim::new(plant, sim_config(Pace::RealTime, Some(0.5))));
+    s.run(&lcm, &stop_sim).expect("sim");
     // The plant is gone; within a few periods every command must be zero.
     thread::sleep(Duration::from_millis(100));
-    stop.store(true, Ordering::Relaxed);
-    let stats = controller.join().expect("thread");
+    stop_controller.set();
+    let mut reports = controller.join().expect("controller ran");
+    let Some(hrc_cell::nodes::NodeReport::Controller(stats)) = reports.take(hrc_node::NodeKind::Controller) else {
+        panic!("the controller reports")
+    };
     let all: Vec<hrc::JointVelocityCommand> =
         std::iter::from_fn(|| cmds.try_recv()).map(|c| c.expect("decodes").msg).collect();
     assert!(all.iter().any(|c| c.qd_radps.iter().any(|v| v.abs() > 1e-3)), "it moved while states came");
@@ -156,4 +154,40 @@ fn the_arm_stops_when_states_stop() {
         "{tail:?}"
     );
     assert!(stats.watchdog_ticks >= 10, "{stats:?}");
+}
+
+#[test]
+fn the_controller_answers_each_state_once_and_only_the_watchdog_acts_between_states() {
+    // In real time: the robot publishes a state every 2 ms; the controller answers each
+    // state it takes once, and never runs a QP on an old state when its wait for the next
+    // one times out: between states only the watchdog acts, and only once the newest
+    // state is too old.
+    let lcm = Lcm::new(Some("memq://")).expect("memq");
+    let statuses = lcm.subscribe::<hrc::ControlStatus>(channels::CONTROL_STATUS, 10_000).expect("subscribe");
+    let states = lcm.subscribe::<hrc::Ur10eState>(channels::UR10E_STATE, 10_000).expect("subscribe");
+    let shutdown = Shutdown::new();
+    let plant = Plant::from_scene_file(&scene(), PlantConfig::ideal(), HOME).expect("scene");
+    let mut c = Composition::new(None);
+    c.add(controller([-0.6, -0.4, 0.1], Clock::Wall));
+    c.add(Sim::new(plant, sim_config(Pace::RealTime, Some(2.0))));
+    c.run(&lcm, &shutdown).expect("the cell runs");
+    let all: Vec<hrc::ControlStatus> =
+        std::iter::from_fn(|| statuses.try_recv()).map(|c| c.expect("decodes").msg).collect();
+    let n_states = std::iter::from_fn(|| states.try_recv()).count();
+    let stale = |s: &hrc::ControlStatus| s.flags & hrc::ControlStatus::FLAG_STATE_STALE != 0;
+    let answers: Vec<&hrc::ControlStatus> = all.iter().filter(|s| !stale(s)).collect();
+    let solved = answers.iter().filter(|s| s.qp_status == hrc::ControlStatus::QP_SOLVED).count();
+    let (first, last) = (answers[0].utime, answers[answers.len() - 1].utime);
+    let stale_between = all.iter().filter(|s| stale(s) && s.utime > first && s.utime < last).count();
+    eprintln!(
+        "{n_states} states: {} statuses, {} answers ({solved} QPs), {stale_between} watchdog zeros while states came",
+        all.len(),
+        answers.len()
+    );
+    // No state is answered twice: the state numbers of the answers rise.
+    assert!(answers.windows(2).all(|w| w[1].state_seq > w[0].state_seq), "a state was answered twice");
+    assert!(answers.len() <= n_states);
+    assert!(answers.len() as f64 >= 0.95 * n_states as f64, "{} answers for {n_states} states", answers.len());
+    // A 6 ms gap in a real-time stream on a loaded machine is rare, not impossible.
+    assert!(stale_between as f64 <= 0.02 * n_states as f64, "{stale_between} watchdog zeros while states came");
 }

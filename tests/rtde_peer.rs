@@ -10,8 +10,7 @@ use std::sync::{Arc, Mutex};
 use std::thread;
 use std::time::{Duration, Instant};
 
-use hrc_bridge::sim_robot::SimRtdeRobot;
-use hrc_cell::cell::serve_rtde;
+use hrc_sim::{SimRtdeRobot, serve_rtde};
 use hrc_twin::{Plant, PlantConfig};
 
 fn numbers(json: &str, key: &str) -> Vec<f64> {
@@ -43,7 +42,7 @@ fn ur_rtde_reads_the_simulated_robot() {
         thread::spawn(move || {
             let scene = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/mjcf/scene.xml");
             let mut plant =
-                Plant::from_scene_file(&scene, PlantConfig::ideal(), hrc_control::HOME_Q_RAD).expect("plant");
+                Plant::from_scene_file(&scene, PlantConfig::ideal(), hrc_config::HOME_Q_RAD).expect("plant");
             let mut r = match SimRtdeRobot::bind("127.0.0.1:30004", None, false) {
                 Ok(r) => {
                     tx.send(Ok(())).expect("send");

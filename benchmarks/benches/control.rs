@@ -6,8 +6,9 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use hrc_benchmarks::scenario;
-use hrc_cbf::{ActiveSetSolver, CbfController, ClarabelSolver, QpSolver, Relaxation, TaskSpec};
-use hrc_control::{CellConfig, ControllerNode, ur10e_model};
+use hrc_cbf::{Relaxation, TaskSpec};
+use hrc_config::{CellConfig, SolverChoice, cbf_controller, solver_for, ur10e_model};
+use hrc_control::ControllerNode;
 use hrc_kinematics::KinematicsData;
 use nalgebra::Point3;
 
@@ -27,7 +28,7 @@ fn kinematics(c: &mut Criterion) {
 
 fn qp_solve(c: &mut Criterion) {
     let cfg = CellConfig::default_cell().expect("valid");
-    let mut ctl = CbfController::new(ur10e_model().expect("urdf"), cfg.cbf_params(), 4).expect("params");
+    let mut ctl = cbf_controller(&cfg, ur10e_model().expect("urdf")).expect("params");
     let obstacles = scenario::obstacles(&cfg);
     let task = TaskSpec { goal_world_m: Some(Point3::from(scenario::GOAL)), speed_scale: 1.0 };
     // QPs along the approach, assembled once.
@@ -41,7 +42,7 @@ fn qp_solve(c: &mut Criterion) {
         .collect();
     let mut x = vec![0.0; 32];
     let mut g = c.benchmark_group("qp_solve");
-    let mut fast = ActiveSetSolver::new(32, 256);
+    let mut fast = solver_for(SolverChoice::ActiveSet, &ctl);
     let mut i = 0;
     g.bench_function("active_set", |b| {
         b.iter(|| {
@@ -49,7 +50,7 @@ fn qp_solve(c: &mut Criterion) {
             fast.solve(black_box(&qps[i]), &mut x)
         })
     });
-    let mut reference = ClarabelSolver::new();
+    let mut reference = solver_for(SolverChoice::Clarabel, &ctl);
     g.bench_function("clarabel", |b| {
         b.iter(|| {
             i = (i + 1) % qps.len();
@@ -62,10 +63,7 @@ fn qp_solve(c: &mut Criterion) {
 fn controller_tick(c: &mut Criterion) {
     let states = scenario::states(2000);
     let mut g = c.benchmark_group("controller_tick");
-    for (name, solver) in [
-        ("active_set", Box::new(ActiveSetSolver::new(32, 256)) as Box<dyn QpSolver + Send>),
-        ("clarabel", Box::new(ClarabelSolver::new())),
-    ] {
+    for (name, solver) in [("active_set", SolverChoice::ActiveSet), ("clarabel", SolverChoice::Clarabel)] {
         let mut node =
             ControllerNode::new(CellConfig::default_cell().expect("valid"), ur10e_model().expect("urdf"), solver)
                 .expect("node");

@@ -13,17 +13,18 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, mpsc};
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use hrc_bus::Lcm;
-use hrc_cell::cell::{CellOptions, run_cell};
-use hrc_cell::operator::{Transcript, Voice};
+use hrc_cell::cell::{CellOptions, start_cell};
+use hrc_cell::job::JobScenario;
+use hrc_cell::operator::Voice;
 use hrc_comms::signer::LocalSigner;
 use hrc_comms::{EndpointConfig, alexa};
 use hrc_decision::Mode;
-use hrc_twin::job::JobScenario;
+use hrc_node::Shutdown;
 
 /// The TurtleBot stands on the place location: no clearance the operator may agree to
 /// makes it reachable.
@@ -112,18 +113,14 @@ fn main() {
     std::fs::create_dir_all(&dir).expect("dir");
     let signer = Arc::new(LocalSigner::generate(&dir.join("pki"), "amzn1.ask.skill.bench").expect("signer"));
     let lcm = Lcm::new(Some("memq://")).expect("memq");
-    let stop = Arc::new(AtomicBool::new(false));
-    let (tx, rx) = mpsc::channel();
+    let shutdown = Shutdown::new();
     let endpoint = EndpointConfig::new(Some(Arc::new(signer.verifier().expect("verifier"))));
     let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let addr = listener.local_addr().expect("address");
     let scenario = JobScenario::from_toml(BLOCKED, "bench").expect("scenario");
-    let mut opts = CellOptions::new(scenario, Mode::Bidirectional, endpoint, listener).expect("options");
-    opts.ready = Some(tx);
-    let cell = {
-        let (lcm, stop) = (lcm.clone(), stop.clone());
-        std::thread::spawn(move || run_cell(opts, &lcm, &stop, &Arc::new(Transcript::new(false))))
-    };
-    let addr = rx.recv_timeout(Duration::from_secs(60)).expect("cell up");
+    let opts = CellOptions::new(scenario, Mode::Bidirectional, endpoint, listener).expect("options");
+    // Returns once every node announced that it runs.
+    let cell = start_cell(opts, &lcm, &shutdown).expect("cell up");
     // Start the job so that "continue" asks the twin.
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("rt");
     let mut voice = Voice::new(addr, Some(signer.clone()));
@@ -142,11 +139,11 @@ fn main() {
             println!("{intent:<17} {c:>11}  {rate:>10.1}  {p50:>10.2}  {p99:>7.2}   {bad}");
         }
     }
-    stop.store(true, Ordering::Relaxed);
-    let report = cell.join().expect("cell thread").expect("cell ran");
+    shutdown.set();
+    let report = cell.join().expect("cell ran");
     println!(
         "checks in the twin: {}, endpoint: {} answered, {} refused, {} reply timeouts",
-        report.stats.checks,
+        report.decision.map_or(0, |d| d.stats.checks),
         report.endpoint.answered.load(Ordering::Relaxed),
         report.endpoint.refused.load(Ordering::Relaxed),
         report.endpoint.reply_timeouts.load(Ordering::Relaxed)

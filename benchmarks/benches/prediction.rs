@@ -10,8 +10,9 @@
 use std::path::Path;
 use std::time::Instant;
 
-use hrc_control::{CellConfig, HOME_Q_RAD, ur10e_model};
-use hrc_twin::predictor::{Predictor, SolverKind};
+use hrc_config::SolverChoice;
+use hrc_config::{CellConfig, HOME_Q_RAD, ur10e_model};
+use hrc_twin::predictor::Predictor;
 use hrc_twin::scenario::Scenario;
 
 fn median_ms(mut f: impl FnMut() -> f64, runs: usize) -> (f64, f64) {
@@ -32,7 +33,7 @@ fn main() {
     let runs = 7;
     println!("prediction wall time, median (max) of {runs} runs, ms");
     println!("{:<34} {:>9} {:>8} {:>16} {:>16}", "workload", "solver", "threads", "median", "max");
-    for (solver, sname) in [(SolverKind::ActiveSet, "active-set"), (SolverKind::Clarabel, "clarabel")] {
+    for (solver, sname) in [(SolverChoice::ActiveSet, "active-set"), (SolverChoice::Clarabel, "clarabel")] {
         for threads in [1usize, 2] {
             let predictor = Predictor::new(
                 &scene,
@@ -54,7 +55,7 @@ fn main() {
                             std::hint::black_box(p.feasible);
                             t.elapsed().as_secs_f64() * 1e3
                         },
-                        if solver == SolverKind::Clarabel { 3 } else { runs },
+                        if solver == SolverChoice::Clarabel { 3 } else { runs },
                     );
                     println!(
                         "{:<34} {sname:>9} {threads:>8} {med:>16.1} {max:>16.1}",
@@ -71,7 +72,7 @@ fn main() {
                     alternatives = p.alternatives.len();
                     t.elapsed().as_secs_f64() * 1e3
                 },
-                if solver == SolverKind::Clarabel { 3 } else { runs },
+                if solver == SolverChoice::Clarabel { 3 } else { runs },
             );
             println!(
                 "{:<34} {sname:>9} {threads:>8} {med:>16.1} {max:>16.1}",

@@ -7,18 +7,15 @@
 use std::time::Instant;
 
 use hrc_benchmarks::scenario;
-use hrc_cbf::{ActiveSetSolver, ClarabelSolver, QpSolver};
-use hrc_control::{CellConfig, ControllerNode, ur10e_model};
+use hrc_config::{CellConfig, SolverChoice, ur10e_model};
+use hrc_control::ControllerNode;
 
 fn main() {
     let states = scenario::states(5000);
     let mocap = scenario::mocap();
     println!("controller tick over {} states, 20000 ticks each (µs)", states.len());
     println!("{:<12} {:>8} {:>8} {:>8} {:>8}", "solver", "median", "p90", "p99", "max");
-    for (name, solver) in [
-        ("active-set", Box::new(ActiveSetSolver::new(32, 256)) as Box<dyn QpSolver + Send>),
-        ("clarabel", Box::new(ClarabelSolver::new())),
-    ] {
+    for (name, solver) in [("active-set", SolverChoice::ActiveSet), ("clarabel", SolverChoice::Clarabel)] {
         let mut node =
             ControllerNode::new(CellConfig::default_cell().expect("valid"), ur10e_model().expect("urdf"), solver)
                 .expect("node");

@@ -38,8 +38,9 @@ pub fn mocap_frame() -> hrc::MocapFrame {
 /// home pose and the goal, and the arm's joint positions along the way (from an ideal
 /// closed-loop run), so that benchmarks see the rows a real approach produces.
 pub mod scenario {
-    use hrc_cbf::{ActiveSetSolver, CbfController, Obstacle, ObstacleKind, Relaxation, Shape, TaskSpec};
-    use hrc_control::{CellConfig, HOME_Q_RAD, ur10e_model};
+    use hrc_cbf::{Obstacle, ObstacleKind, Relaxation, Shape, TaskSpec};
+    use hrc_config::{CellConfig, HOME_Q_RAD, ur10e_model};
+    use hrc_config::{SolverChoice, cbf_controller, solver_for};
     use hrc_msgs::hrc;
     use nalgebra::{Point3, UnitQuaternion, Vector3, Vector6};
 
@@ -78,14 +79,14 @@ pub mod scenario {
     /// Joint positions along `n` ticks of an ideal closed-loop run towards [`GOAL`].
     pub fn trajectory(n: usize) -> Vec<Vector6<f64>> {
         let cfg = CellConfig::default_cell().expect("shipped configuration");
-        let mut ctl = CbfController::new(ur10e_model().expect("urdf"), cfg.cbf_params(), 4).expect("params");
-        let mut solver = ActiveSetSolver::new(32, 256);
+        let mut ctl = cbf_controller(&cfg, ur10e_model().expect("urdf")).expect("params");
+        let mut solver = solver_for(SolverChoice::ActiveSet, &ctl);
         let obstacles = obstacles(&cfg);
         let task = TaskSpec { goal_world_m: Some(Point3::from(GOAL)), speed_scale: 1.0 };
         let mut q = Vector6::from_row_slice(&HOME_Q_RAD);
         (0..n)
             .map(|_| {
-                let out = ctl.step(&q, &task, &obstacles, Relaxation::Off, &mut solver);
+                let out = ctl.step(&q, &task, &obstacles, Relaxation::Off, solver.as_mut());
                 q += out.qd_radps * cfg.cbf.dt_s;
                 q
             })

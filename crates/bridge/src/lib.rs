@@ -13,8 +13,9 @@
 //! - [`ur`]: the UR10e bridge (`hrc bridge ur`): RTDE state to `HRC_UR10E_STATE`, bus
 //!   commands to the robot through an uploaded `speedj` program with the robot's
 //!   watchdog; commands go only while the robot runs normally and never after they expire.
-//! - [`sim_robot`]: the simulated robot's RTDE face (`--rtde-listen`): the plant's state
-//!   served as a UR10e controller serves it, the bridge's program emulated.
+//!
+//! The simulated robot's RTDE face, which runs this bridge's program in an emulator, is
+//! in `hrc-sim`.
 //!
 //! The protocols themselves live in `hrc-rtde` and `hrc-natnet`, which know nothing of
 //! the bus; the bridges convert at this edge.
@@ -22,7 +23,6 @@
 pub mod calibration;
 pub mod health;
 pub mod natnet;
-pub mod sim_robot;
 pub mod ur;
 
 pub use calibration::Calibration;

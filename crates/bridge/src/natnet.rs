@@ -8,13 +8,13 @@
 //! packets are counted by kind (logged once each) and never published.
 
 use std::collections::BTreeMap;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use hrc_bus::{Lcm, now_utime};
+use hrc_bus::now_utime;
 use hrc_msgs::{channels, hrc};
 use hrc_natnet::client::{ClientConfig, NatNetClient};
 use hrc_natnet::{ErrorKind, FrameOfData};
+use hrc_node::{Direction, NodeContext};
 
 use crate::calibration::Calibration;
 use crate::health::{Connection, Health};
@@ -112,27 +112,35 @@ pub fn to_mocap(
         source: hrc::MocapFrame::SOURCE_NATNET,
         num_bodies: bodies.len() as i16,
         bodies,
+        auth: hrc::Auth::default(),
     }
 }
 
-/// Runs the bridge until `stop`: connects, publishes frames and its status, reconnects.
-pub fn run(lcm: &Lcm, cfg: &NatNetBridgeConfig, stop: &AtomicBool) -> Result<NatNetBridgeStats, BridgeError> {
+/// Runs the bridge until the context's shutdown: connects, publishes frames and its
+/// status, reconnects.
+pub fn run(ctx: &NodeContext, cfg: &NatNetBridgeConfig) -> Result<NatNetBridgeStats, BridgeError> {
+    let lcm = &ctx.lcm;
+    let node = &ctx.health;
+    let out_mocap = node.stream(channels::MOCAP, Direction::Out);
+    node.ready();
     let bus = |e: hrc_bus::BusError| BridgeError(format!("bus: {e}"));
     let mut health = Health::new(NAME);
     let mut stats = NatNetBridgeStats::default();
     let mut seq = 0i64;
     let publish_status = |health: &mut Health, force: bool| health.publish_status(lcm, force).map_err(bus);
-    while !stop.load(Ordering::Relaxed) {
+    while !ctx.shutdown.is_set() {
         health.set_connection(Connection::Connecting, "");
         publish_status(&mut health, true)?;
         let mut client = match NatNetClient::connect(cfg.client.clone()) {
             Ok(c) => c,
             Err(e) => {
                 health.set_connection(Connection::Disconnected, &e.to_string());
+                node.degraded(&format!("Motive is not connected: {e}"));
                 publish_status(&mut health, true)?;
                 let until = Instant::now() + cfg.retry;
-                while !stop.load(Ordering::Relaxed) && Instant::now() < until {
+                while !ctx.shutdown.is_set() && Instant::now() < until {
                     std::thread::sleep(Duration::from_millis(20));
+                    node.beat(now_utime());
                     publish_status(&mut health, false)?;
                 }
                 continue;
@@ -142,6 +150,7 @@ pub fn run(lcm: &Lcm, cfg: &NatNetBridgeConfig, stop: &AtomicBool) -> Result<Nat
         let info = client.server_info().clone();
         health.set_connection(Connection::Connected, "");
         health.set_forwarding(true, "");
+        node.recovered();
         eprintln!(
             "{NAME}: {} {} streaming NatNet {} ({})",
             info.app_name,
@@ -152,11 +161,12 @@ pub fn run(lcm: &Lcm, cfg: &NatNetBridgeConfig, stop: &AtomicBool) -> Result<Nat
         let mut seen_errors = [0u64; ErrorKind::COUNT];
         let mut last_frame = Instant::now();
         let lost = loop {
-            if stop.load(Ordering::Relaxed) {
+            if ctx.shutdown.is_set() {
                 break None;
             }
             let got = client.recv_frame(Duration::from_millis(50));
             let now = Instant::now();
+            node.beat(now_utime());
             // Decode errors the client counted since the last look.
             let counted = client.stats().decode_errors_by_kind;
             for k in ErrorKind::ALL {
@@ -179,7 +189,8 @@ pub fn run(lcm: &Lcm, cfg: &NatNetBridgeConfig, stop: &AtomicBool) -> Result<Nat
                         seq,
                         now_utime(),
                     );
-                    lcm.publish(channels::MOCAP, &msg).map_err(bus)?;
+                    ctx.publish(channels::MOCAP, &msg).map_err(bus)?;
+                    node.count(out_mocap);
                     health.sample(now);
                     stats.frames += 1;
                 }
@@ -193,7 +204,10 @@ pub fn run(lcm: &Lcm, cfg: &NatNetBridgeConfig, stop: &AtomicBool) -> Result<Nat
         };
         drop(client);
         match lost {
-            Some(why) => health.set_connection(Connection::Disconnected, &why),
+            Some(why) => {
+                node.degraded(&format!("the Motive stream was lost: {why}"));
+                health.set_connection(Connection::Disconnected, &why)
+            }
             None => health.set_connection(Connection::Disconnected, "stopped"),
         }
         publish_status(&mut health, true)?;

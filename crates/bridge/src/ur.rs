@@ -10,11 +10,11 @@
 //! (its `valid_until_utime`), HOLD otherwise. A lost connection is reported and retried;
 //! `NOT_FOUND`/`IN_USE` answers are reported with the field's name.
 
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use hrc_bus::{Lcm, now_utime};
+use hrc_bus::now_utime;
 use hrc_msgs::{channels, hrc};
+use hrc_node::{Direction, NodeContext, SOURCE_SWITCH_US};
 use hrc_rtde::Value;
 use hrc_rtde::client::{ClientError, DataPackage, Received, RtdeClient};
 use hrc_rtde::script::{self, ScriptConfig, command, status};
@@ -92,6 +92,8 @@ pub struct UrBridgeStats {
     /// Program uploads (the first of each connection, and again after the program
     /// stopped while the robot ran normally).
     pub uploads: u64,
+    /// Bus commands refused because another controller was followed.
+    pub second_controller_commands: u64,
 }
 
 /// A bus command valid for longer than this is refused, s: the controller's are valid
@@ -264,10 +266,39 @@ fn inputs(code: i32, qd: [f64; 6], acceleration: f64) -> [Value; 8] {
     ]
 }
 
-/// Runs the bridge until `stop`.
-pub fn run(lcm: &Lcm, cfg: &UrBridgeConfig, stop: &AtomicBool) -> Result<UrBridgeStats, BridgeError> {
+/// The bus side of a session: where states go and commands come from, and the node's
+/// health.
+struct Bus<'a> {
+    ctx: &'a NodeContext,
+    commands: hrc_bus::Subscription<hrc::JointVelocityCommand>,
+    out_state: hrc_node::Stream,
+    in_cmd: hrc_node::Stream,
+    second: hrc_node::Counter,
+}
+
+/// Runs the bridge until the context's shutdown. Commands are followed from one
+/// controller at a time (a second one's are refused and reported); another is followed
+/// after the first has been silent for [`SOURCE_SWITCH_US`].
+pub fn run(ctx: &NodeContext, cfg: &UrBridgeConfig) -> Result<UrBridgeStats, BridgeError> {
+    let lcm = &ctx.lcm;
     let bus = |e: hrc_bus::BusError| BridgeError(format!("bus: {e}"));
-    let commands = lcm.subscribe::<hrc::JointVelocityCommand>(channels::JOINT_VELOCITY_COMMAND, 64).map_err(bus)?;
+    let commands = lcm
+        .subscribe_guarded::<hrc::JointVelocityCommand>(
+            channels::JOINT_VELOCITY_COMMAND,
+            64,
+            ctx.guard().one_source(SOURCE_SWITCH_US),
+        )
+        .map_err(bus)?;
+    let h = &ctx.health;
+    let io = Bus {
+        ctx,
+        commands,
+        out_state: h.stream(channels::UR10E_STATE, Direction::Out),
+        in_cmd: h.stream(channels::JOINT_VELOCITY_COMMAND, Direction::In),
+        second: h.counter("commands_of_a_second_controller"),
+    };
+    let commands = &io.commands;
+    h.ready();
     // Commands are dispatched on a thread of their own: the RTDE loop must answer every
     // package within the program's watchdog and never waits for the bus.
     let _dispatcher = lcm.spawn_dispatcher();
@@ -277,10 +308,10 @@ pub fn run(lcm: &Lcm, cfg: &UrBridgeConfig, stop: &AtomicBool) -> Result<UrBridg
     let mut seq = 0i64;
     let mut newest: Option<hrc::JointVelocityCommand> = None;
     let publish_status = |health: &mut Health, force: bool| health.publish_status(lcm, force).map_err(bus);
-    while !stop.load(Ordering::Relaxed) {
+    while !ctx.shutdown.is_set() {
         health.set_connection(Connection::Connecting, "");
         publish_status(&mut health, true)?;
-        let result = session(lcm, cfg, &program, &commands, &mut health, &mut stats, &mut seq, &mut newest, stop);
+        let result = session(&io, cfg, &program, &mut health, &mut stats, &mut seq, &mut newest);
         let why = match result {
             Ok(()) => "stopped".to_owned(),
             Err(SessionEnd::Bus(e)) => return Err(e),
@@ -288,9 +319,13 @@ pub fn run(lcm: &Lcm, cfg: &UrBridgeConfig, stop: &AtomicBool) -> Result<UrBridg
         };
         health.set_connection(Connection::Disconnected, &why);
         publish_status(&mut health, true)?;
+        if !ctx.shutdown.is_set() {
+            ctx.health.degraded(&format!("the robot is not connected: {why}"));
+        }
         let until = Instant::now() + cfg.retry;
-        while !stop.load(Ordering::Relaxed) && Instant::now() < until {
+        while !ctx.shutdown.is_set() && Instant::now() < until {
             std::thread::sleep(Duration::from_millis(10));
+            ctx.health.beat(now_utime());
             // Commands that arrive while disconnected are dropped, never replayed.
             while commands.try_recv().is_some() {}
             publish_status(&mut health, false)?;
@@ -319,16 +354,16 @@ impl From<ClientError> for SessionEnd {
 
 #[allow(clippy::too_many_arguments)]
 fn session(
-    lcm: &Lcm,
+    io: &Bus<'_>,
     cfg: &UrBridgeConfig,
     program: &str,
-    commands: &hrc_bus::Subscription<hrc::JointVelocityCommand>,
     health: &mut Health,
     stats: &mut UrBridgeStats,
     seq: &mut i64,
     newest: &mut Option<hrc::JointVelocityCommand>,
-    stop: &AtomicBool,
 ) -> Result<(), SessionEnd> {
+    let (lcm, commands, node) = (&io.ctx.lcm, &io.commands, &io.ctx.health);
+    let mut reported_second = 0u64;
     let mut client = RtdeClient::connect(cfg.rtde_addr.as_str(), cfg.timeout)?;
     let version = client.controller_version()?;
     let hz = if version.major >= 5 { 500.0 } else { 125.0 };
@@ -349,6 +384,7 @@ fn session(
     while commands.try_recv().is_some() {}
     *newest = None;
     health.set_connection(Connection::Connected, "");
+    node.recovered();
     eprintln!(
         "{NAME}: controller {}.{}.{}, RTDE v2 at {hz} Hz{}",
         version.major,
@@ -363,7 +399,8 @@ fn session(
     };
     let mut heartbeat: Option<(i32, u32)> = None;
     let mut last_allowed: Option<Result<(), Blocked>> = None;
-    while !stop.load(Ordering::Relaxed) {
+    while !io.ctx.shutdown.is_set() {
+        node.beat(now_utime());
         health.publish_status(lcm, false).map_err(bus)?;
         let mut pkg = match client.recv(cfg.timeout)? {
             Received::Data(pkg) => pkg,
@@ -394,7 +431,8 @@ fn session(
         *seq += 1;
         state.seq = *seq;
         state.utime = now_utime();
-        lcm.publish(channels::UR10E_STATE, &state).map_err(bus)?;
+        io.ctx.publish(channels::UR10E_STATE, &state).map_err(bus)?;
+        node.count(io.out_state);
         health.sample(at);
         stats.states += 1;
         // The program's heartbeat must advance.
@@ -432,6 +470,7 @@ fn session(
         }
         while let Some(c) = commands.try_recv() {
             if let Ok(c) = c {
+                node.count(io.in_cmd);
                 let c = c.msg;
                 let window_s = (c.valid_until_utime - c.utime) as f64 * 1e-6;
                 if c.utime < connected_utime || window_s > MAX_VALIDITY_S || !c.qd_radps.iter().all(|v| v.is_finite()) {
@@ -441,6 +480,17 @@ fn session(
                     *newest = Some(c);
                 }
             }
+        }
+        if let Some(g) = commands.guard_stats()
+            && g.second_source > reported_second
+        {
+            node.add(io.second, g.second_source - reported_second);
+            reported_second = g.second_source;
+            stats.second_controller_commands = g.second_source;
+            node.degraded(&format!(
+                "refusing the commands of a second controller ({:x}); following {:x}",
+                g.last_second_source, g.followed
+            ));
         }
         let now = now_utime();
         let cmd = match newest {

@@ -108,8 +108,9 @@ fn frames_reach_the_bus_and_a_silent_server_is_reported() {
     let cfg = NatNetBridgeConfig { client, calibration, retry: Duration::from_millis(200) };
     let stop_bridge = Arc::new(AtomicBool::new(false));
     let bridge = {
-        let (lcm, stop) = (lcm.clone(), stop_bridge.clone());
-        std::thread::spawn(move || run(&lcm, &cfg, &stop))
+        let shutdown = hrc_node::Shutdown::from_flag(stop_bridge.clone());
+        let ctx = hrc_node::NodeContext::new(&lcm, hrc_node::NodeKind::BridgeNatnet, &shutdown, None);
+        std::thread::spawn(move || run(&ctx, &cfg))
     };
 
     // Frames: named, in the world frame, with the tracking flags; never a half frame.

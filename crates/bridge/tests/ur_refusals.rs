@@ -13,6 +13,12 @@ use hrc_rtde::ControllerVersion;
 use hrc_rtde::server::{RtdeServer, ServerConfig};
 
 fn bridge(lcm: &Lcm, addr: String, stop: &Arc<AtomicBool>) -> std::thread::JoinHandle<()> {
+    let ctx = hrc_node::NodeContext::new(
+        lcm,
+        hrc_node::NodeKind::BridgeUr,
+        &hrc_node::Shutdown::from_flag(stop.clone()),
+        None,
+    );
     let cfg = UrBridgeConfig {
         rtde_addr: addr,
         script_addr: None,
@@ -20,9 +26,8 @@ fn bridge(lcm: &Lcm, addr: String, stop: &Arc<AtomicBool>) -> std::thread::JoinH
         timeout: Duration::from_millis(500),
         retry: Duration::from_millis(100),
     };
-    let (lcm, stop) = (lcm.clone(), stop.clone());
     std::thread::spawn(move || {
-        run(&lcm, &cfg, &stop).expect("the bridge itself does not fail");
+        run(&ctx, &cfg).expect("the bridge itself does not fail");
     })
 }
 

@@ -26,6 +26,7 @@
 //! absurd lengths, invalid UTF-8) come out as [`RecvError::Decode`] and are counted as
 //! undecodable; the subscription keeps working and no other message is lost.
 
+pub mod auth;
 mod ffi;
 
 use std::cell::RefCell;
@@ -130,6 +131,13 @@ pub enum RecvError {
     },
     /// No project type is assigned to the channel (subscriptions of [`AnyMessage`]).
     UnknownChannel(String),
+    /// The subscription's [`auth::Guard`] dropped it.
+    Refused {
+        /// The channel.
+        channel: String,
+        /// Why.
+        refusal: auth::Refusal,
+    },
 }
 
 impl std::fmt::Display for RecvError {
@@ -137,6 +145,7 @@ impl std::fmt::Display for RecvError {
         match self {
             RecvError::Decode { channel, error } => write!(f, "undecodable message on {channel}: {error}"),
             RecvError::UnknownChannel(c) => write!(f, "message on unknown channel {c:?}"),
+            RecvError::Refused { channel, refusal } => write!(f, "message on {channel} dropped: {refusal}"),
         }
     }
 }
@@ -286,6 +295,18 @@ impl Lcm {
         })
     }
 
+    /// [`Lcm::publish`], with the sender's id, sequence number and MAC stamped into the
+    /// message's `auth_t` by `signer` (on a channel of [`auth::AUTHENTICATED`]; other
+    /// channels are published as they are).
+    pub fn publish_signed<T: Message>(&self, channel: &str, msg: &T, signer: &auth::Signer) -> Result<(), BusError> {
+        ENCODE_BUF.with(|buf| {
+            let mut buf = buf.borrow_mut();
+            msg.encode_into(&mut buf).map_err(|error| BusError::Encode { channel: channel.to_owned(), error })?;
+            signer.stamp(channel, &mut buf);
+            self.publish_raw(channel, &buf)
+        })
+    }
+
     /// Subscribes to a channel (a regular expression in liblcm's syntax; plain names
     /// match themselves) with a queue of `queue_len` messages.
     pub fn subscribe<T: Message>(&self, channel: &str, queue_len: usize) -> Result<Subscription<T>, BusError> {
@@ -309,7 +330,20 @@ impl Lcm {
         // hold what arrives between two handle calls.
         // SAFETY: a live subscription of this instance.
         unsafe { ffi::lcm_subscription_set_queue_capacity(sub.as_ptr(), 1024) };
-        Ok(Subscription { lcm: self.clone(), sub, queue, _ty: PhantomData })
+        Ok(Subscription { lcm: self.clone(), sub, queue, guard: None, _ty: PhantomData })
+    }
+
+    /// [`Lcm::subscribe`] with a [`auth::Guard`]: what it refuses comes out as
+    /// [`RecvError::Refused`] and is counted in [`Subscription::guard_stats`].
+    pub fn subscribe_guarded<T: Message>(
+        &self,
+        channel: &str,
+        queue_len: usize,
+        guard: auth::Guard,
+    ) -> Result<Subscription<T>, BusError> {
+        let mut s = self.subscribe::<T>(channel, queue_len)?;
+        s.guard = Some(Mutex::new(guard));
+        Ok(s)
     }
 
     /// Waits up to `timeout` for one incoming message and dispatches it to the
@@ -448,6 +482,7 @@ pub struct Subscription<T> {
     lcm: Lcm,
     sub: NonNull<ffi::LcmSubscriptionT>,
     queue: Arc<Queue>,
+    guard: Option<Mutex<auth::Guard>>,
     _ty: PhantomData<fn() -> T>,
 }
 
@@ -472,6 +507,7 @@ impl<T> Subscription<T> {
                 lcm: std::ptr::read(&this.lcm),
                 sub: this.sub,
                 queue: std::ptr::read(&this.queue),
+                guard: std::ptr::read(&this.guard),
                 _ty: PhantomData,
             }
         }
@@ -484,6 +520,11 @@ impl<T> Subscription<T> {
             undecodable: self.queue.undecodable.load(Ordering::Relaxed),
             dropped: self.queue.dropped.load(Ordering::Relaxed),
         }
+    }
+
+    /// The guard's counters (`None`: no guard).
+    pub fn guard_stats(&self) -> Option<auth::GuardStats> {
+        self.guard.as_ref().map(|g| lock(g).stats())
     }
 
     /// Messages waiting in the queue.
@@ -528,6 +569,11 @@ impl<T> Subscription<T> {
 
 impl<T: Decodable> Subscription<T> {
     fn decode(&self, raw: RawMessage) -> Result<Received<T>, RecvError> {
+        if let Some(g) = &self.guard
+            && let Err(refusal) = lock(g).check(&raw.channel, &raw.data, now_utime())
+        {
+            return Err(RecvError::Refused { channel: raw.channel, refusal });
+        }
         match T::decode_from(&raw.channel, &raw.data) {
             Ok(msg) => Ok(Received { channel: raw.channel, recv_utime: raw.recv_utime, msg }),
             Err(e) => {

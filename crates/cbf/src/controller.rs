@@ -351,6 +351,12 @@ impl CbfController {
         })
     }
 
+    /// The largest QP it can make: (variables, rows), every row of every obstacle,
+    /// plane and bound counted (what a solver must have room for).
+    pub fn capacity(&self) -> (usize, usize) {
+        (self.qp.max_n(), self.qp.max_m())
+    }
+
     /// The robot model.
     pub fn model(&self) -> &RobotModel {
         &self.model

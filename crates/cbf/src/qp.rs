@@ -69,6 +69,16 @@ impl Qp {
         }
     }
 
+    /// The largest number of variables it has room for.
+    pub fn max_n(&self) -> usize {
+        self.cap_n
+    }
+
+    /// The largest number of rows it has room for.
+    pub fn max_m(&self) -> usize {
+        self.cap_m
+    }
+
     /// Starts a problem of `n` variables with no rows: g = 1, a = 0.
     pub fn reset(&mut self, n: usize) -> Result<(), CapacityError> {
         if n > self.cap_n {

@@ -1,16 +1,24 @@
 //! The decision layer on the bus: wire messages in, [`hrc_decision::Machine`] events,
 //! actions out as wire messages. Timers run on an explicit clock (`now_utime`).
+//!
+//! The node also keeps a [`Directory`] of the nodes on the bus. With
+//! [`DecisionNode::require_nodes`], a check is never sent while the twin or the
+//! controller is not running, and a motion never while the controller is not: the
+//! machine hears at once that the check or the motion could not be done, and why ("I
+//! cannot check that right now: the twin is not running"), so in bidirectional mode
+//! nothing moves that was not checked.
 
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+use hrc_bus::auth::Signer;
 use hrc_bus::{BusError, Lcm, now_utime};
-use hrc_control::CellConfig;
+use hrc_config::CellConfig;
 use hrc_decision::{
-    Action, Alternative, ControlFeedback, Event, Limit, Machine, Mode, Motion, Phase, PredictionOutcome, Timer,
+    Action, Alternative, ControlFeedback, Event, Fault, Limit, Machine, Mode, Motion, Phase, PredictionOutcome, Timer,
     UtteranceKind,
 };
 use hrc_msgs::{channels, hrc};
+use hrc_node::{Direction, Directory, NodeContext, NodeKind};
 
 use hrc_comms::intents;
 
@@ -51,6 +59,10 @@ pub struct DecisionNode {
     /// The newest task sent (re-sent until the controller reports it).
     last_task: Option<hrc::ActiveTask>,
     task_seen: bool,
+    /// The nodes on the bus.
+    directory: Directory,
+    /// Checks and motions need a running twin and controller.
+    require_nodes: bool,
 }
 
 impl DecisionNode {
@@ -73,7 +85,36 @@ impl DecisionNode {
             rejected_for: 0,
             last_task: None,
             task_seen: false,
+            directory: Directory::new(),
+            require_nodes: false,
         }
+    }
+
+    /// With `on`, checks go out only while the twin and the controller run and motions
+    /// only while the controller runs (as the node statuses on the bus say); otherwise
+    /// the machine hears at once why not. Off for a cell whose nodes are stepped by one
+    /// conductor on simulated time (the experiment), where the bus's 2 Hz statuses on
+    /// the wall clock say nothing.
+    pub fn require_nodes(&mut self, on: bool) {
+        self.require_nodes = on;
+    }
+
+    /// A node status from the bus.
+    pub fn on_node_status(&mut self, msg: &hrc::NodeStatus, now: i64) {
+        self.directory.on_status(msg, now);
+    }
+
+    /// The nodes heard on the bus.
+    pub fn directory(&self) -> &Directory {
+        &self.directory
+    }
+
+    /// Why `kinds` cannot be relied on at `now` (the first one missing), if any.
+    fn missing(&self, kinds: &[NodeKind], now: i64) -> Option<String> {
+        if !self.require_nodes {
+            return None;
+        }
+        kinds.iter().find_map(|k| self.directory.running(*k, now).err().map(|why| format!("the {k} {why}")))
     }
 
     /// The machine.
@@ -129,12 +170,33 @@ impl DecisionNode {
                     reached: msg.task_reached,
                     stalled: msg.stalled,
                     rejected: None,
+                    fault: None,
                 };
                 return self.feed(Event::Control(fb), now);
             }
             if !msg.task_reached && !msg.stalled {
                 self.last_feedback = key;
             }
+        } else if self.task_seen
+            && expected != 0
+            && msg.flags & hrc::ControlStatus::FLAG_TASK_REJECTED == 0
+            && msg.utime > self.sent_utime()
+        {
+            // The controller reported the task and now executes another one without
+            // having refused it: it restarted (a new controller starts holding), or it
+            // dropped the task when the robot restarted. The motion goes on only when it
+            // is issued again.
+            self.task_seen = false;
+            let fb = ControlFeedback {
+                task_id: expected,
+                reached: false,
+                stalled: false,
+                rejected: None,
+                fault: Some(Fault::Interrupted(
+                    "The controller stopped executing my move: it or the robot restarted.".into(),
+                )),
+            };
+            return self.feed(Event::Control(fb), now);
         } else if msg.flags & hrc::ControlStatus::FLAG_TASK_REJECTED != 0
             && expected != 0
             && msg.utime > self.sent_utime()
@@ -148,6 +210,7 @@ impl DecisionNode {
                     reached: false,
                     stalled: false,
                     rejected: Some(msg.message.clone()),
+                    fault: None,
                 };
                 return self.feed(Event::Control(fb), now);
             }
@@ -191,6 +254,11 @@ impl DecisionNode {
             active_task_id: v.active_task_id,
             pending_proposal_id: v.pending_proposal_id,
             detail: v.detail,
+            tasks_done: self.machine.done().iter().filter(|d| **d).count() as i16,
+            tasks_skipped: self.machine.skipped().iter().filter(|d| **d).count() as i16,
+            relaxations_accepted: clamp16(self.machine.stats().relaxations_accepted),
+            relaxations_rejected: clamp16(self.machine.stats().proposals_rejected),
+            failed_motions: clamp16(self.machine.stats().failures),
         }
     }
 
@@ -215,12 +283,36 @@ impl DecisionNode {
                         proposal_id: u.proposal_id.unwrap_or(0),
                     }));
                 }
-                Action::Move { task_id, motion } => out.push(self.task(self.active_task(task_id, &motion, now))),
+                Action::Move { task_id, motion } => {
+                    out.push(self.task(self.active_task(task_id, &motion, now)));
+                    if let Some(why) = self.missing(&[NodeKind::Controller], now) {
+                        let fb = ControlFeedback {
+                            task_id,
+                            reached: false,
+                            stalled: false,
+                            rejected: Some(why),
+                            fault: None,
+                        };
+                        out.extend(self.feed(Event::Control(fb), now));
+                    }
+                }
                 Action::Hold { task_id } => {
                     out.push(self.task(still(task_id, hrc::ActiveTask::KIND_HOLD, "hold", now)));
                 }
                 Action::Stop { task_id } => {
                     out.push(self.task(still(task_id, hrc::ActiveTask::KIND_NONE, "stop", now)));
+                }
+                Action::Check { check_id, .. }
+                    if let Some(why) = self.missing(&[NodeKind::Twin, NodeKind::Controller], now) =>
+                {
+                    let outcome = PredictionOutcome {
+                        check_id,
+                        feasible: false,
+                        reason: format!("I cannot check that right now: {why}."),
+                        time_to_goal_s: None,
+                        alternatives: Vec::new(),
+                    };
+                    out.extend(self.feed(Event::Predicted(outcome), now));
                 }
                 Action::Check { check_id, motion, allow_relaxation } => {
                     out.push(Outgoing::Prediction(hrc::PredictionRequest {
@@ -284,8 +376,14 @@ impl DecisionNode {
             d_min_m: 0.0,
             num_limits: limits.len() as i16,
             limits,
+            // Stamped when published.
+            auth: hrc::Auth::default(),
         }
     }
+}
+
+fn clamp16(v: u32) -> i16 {
+    i16::try_from(v).unwrap_or(i16::MAX)
 }
 
 /// A task without a goal: hold (barriers active) or stop (zero at once).
@@ -322,11 +420,11 @@ pub fn phase_from_code(code: i8) -> Option<Phase> {
     Phase::ALL.into_iter().find(|&p| phase_code(p) == code)
 }
 
-/// Publishes what the node produced.
-pub fn publish(lcm: &Lcm, out: &[Outgoing]) -> Result<(), BusError> {
+/// Publishes what the node produced; tasks are stamped by `signer`.
+pub fn publish(lcm: &Lcm, signer: &Signer, out: &[Outgoing]) -> Result<(), BusError> {
     for o in out {
         match o {
-            Outgoing::Task(t) => lcm.publish(channels::ACTIVE_TASK, t)?,
+            Outgoing::Task(t) => lcm.publish_signed(channels::ACTIVE_TASK, t, signer)?,
             Outgoing::Prediction(p) => lcm.publish(channels::PREDICTION_REQUEST, p)?,
             Outgoing::Utterance(u) => lcm.publish(channels::ROBOT_UTTERANCE, u)?,
         }
@@ -334,54 +432,85 @@ pub fn publish(lcm: &Lcm, out: &[Outgoing]) -> Result<(), BusError> {
     Ok(())
 }
 
-/// Runs the decision node on `lcm` until `stop`; the state is published on every change
-/// and at 2 Hz. `on_state` sees every published state (progress output, tests).
+/// Runs the decision node until the context's shutdown; the state is published on
+/// every change and at 2 Hz. `on_state` sees every published state (progress output,
+/// tests).
 pub fn run_decision(
-    lcm: &Lcm,
+    ctx: &NodeContext,
     node: &mut DecisionNode,
-    stop: &AtomicBool,
     mut on_state: impl FnMut(&hrc::DecisionState, &DecisionNode),
 ) -> Result<(), BusError> {
-    let requests = lcm.subscribe::<hrc::OperatorRequest>(channels::OPERATOR_REQUEST, 256)?;
-    let results = lcm.subscribe::<hrc::PredictionResult>(channels::PREDICTION_RESULT, 64)?;
-    let statuses = lcm.subscribe::<hrc::ControlStatus>(channels::CONTROL_STATUS, 1024)?;
+    let lcm = &ctx.lcm;
+    let requests = lcm.subscribe_guarded::<hrc::OperatorRequest>(channels::OPERATOR_REQUEST, 256, ctx.guard())?;
+    let results = lcm.subscribe_guarded::<hrc::PredictionResult>(channels::PREDICTION_RESULT, 64, ctx.guard())?;
+    let statuses = lcm.subscribe_guarded::<hrc::ControlStatus>(channels::CONTROL_STATUS, 1024, ctx.guard())?;
+    let nodes = lcm.subscribe::<hrc::NodeStatus>(channels::NODE_STATUS, 256)?;
+    let h = &ctx.health;
+    let (in_req, in_result, in_status) = (
+        h.stream(channels::OPERATOR_REQUEST, Direction::In),
+        h.stream(channels::PREDICTION_RESULT, Direction::In),
+        h.stream(channels::CONTROL_STATUS, Direction::In),
+    );
+    let (out_task, out_utt, out_state) = (
+        h.stream(channels::ACTIVE_TASK, Direction::Out),
+        h.stream(channels::ROBOT_UTTERANCE, Direction::Out),
+        h.stream(channels::DECISION_STATE, Direction::Out),
+    );
+    let publish_failed = h.counter("publish_failed");
     let mut last_state: Option<hrc_decision::Summary> = None;
     let mut last_publish = 0i64;
-    while !stop.load(Ordering::Relaxed) {
+    h.ready();
+    while !ctx.shutdown.is_set() {
         // Wake at least every 10 ms for the timers and the task re-send.
         let first = requests.recv_timeout(Duration::from_millis(10))?;
         let now = now_utime();
+        h.beat(now);
+        while let Some(Ok(s)) = nodes.try_recv() {
+            node.on_node_status(&s.msg, now);
+        }
         let mut out = Vec::new();
         if let Some(Ok(r)) = first {
+            h.count(in_req);
             out.extend(node.on_request(&r.msg, now));
         }
         while let Some(r) = requests.try_recv() {
             if let Ok(r) = r {
+                h.count(in_req);
                 out.extend(node.on_request(&r.msg, now));
             }
         }
         while let Some(r) = results.try_recv() {
             if let Ok(r) = r {
+                h.count(in_result);
                 out.extend(node.on_prediction(&r.msg, now));
             }
         }
         while let Some(s) = statuses.try_recv() {
             if let Ok(s) = s {
+                h.count(in_status);
                 out.extend(node.on_status(&s.msg, now));
             }
         }
         out.extend(node.on_tick(now));
-        if let Err(e) = publish(lcm, &out) {
+        for o in &out {
+            match o {
+                Outgoing::Task(_) => h.count(out_task),
+                Outgoing::Utterance(_) => h.count(out_utt),
+                Outgoing::Prediction(_) => {}
+            }
+        }
+        if publish(lcm, &ctx.signer, &out).is_err() {
             // Lost messages are re-sent (tasks) or answered by timers (checks, replies).
-            eprintln!("decision: publish failed: {e}");
+            h.add(publish_failed, 1);
         }
         // The message (and its text) is made only when the state changed or is due.
         let key = node.machine().summary();
         if last_state != Some(key) || now - last_publish >= 500_000 {
             let msg = node.state_msg(now);
-            if let Err(e) = lcm.publish(channels::DECISION_STATE, &msg) {
-                eprintln!("decision: publish failed: {e}");
+            if lcm.publish(channels::DECISION_STATE, &msg).is_err() {
+                h.add(publish_failed, 1);
             }
+            h.count(out_state);
             on_state(&msg, node);
             last_state = Some(key);
             last_publish = now;

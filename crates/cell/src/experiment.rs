@@ -4,32 +4,39 @@
 //! controller on the simulated robot over LCM — with every node on the plant's clock, so
 //! that a seed reproduces its run exactly and runs go faster than real time.
 //!
-//! The plant's thread conducts: after each physics step it waits for the controller's
+//! The run is a composition of the harness: the controller and the twin on the states'
+//! clock, the voice node's endpoint, and the simulated robot, whose step hook is the
+//! conductor ([`Conductor`]): after each control period it waits for the controller's
 //! status of that step, feeds the decision node (which it owns) with what arrived, waits
 //! for the twin when a check is asked, performs the operator's scheduled actions (an HTTP
 //! request each, answered before the plant steps again) and moves the TurtleBot when the
-//! scenario says so. Modelling assumptions (stated in the report): speech takes
+//! scenario says so (the job's [`ScenePlan`], with the participant's delay and offset).
+//! What the run did is measured from the bus ([`BusObserver`]), as for any other cell. Modelling assumptions (stated in the report): speech takes
 //! `words / 2.5` s (150 words per minute) for the robot and the operator; the operator
 //! reacts after the robot has finished speaking; a check costs no simulated time.
 
 use std::net::SocketAddr;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, mpsc};
+use std::sync::{Arc, Mutex, PoisonError, mpsc};
 use std::time::Duration;
 
 use hrc_bus::Lcm;
+use hrc_bus::auth::Signer;
+use hrc_comms::EndpointConfig;
 use hrc_comms::intents::names;
 use hrc_comms::signer::LocalSigner;
-use hrc_comms::{BusGateway, EndpointConfig, EndpointStats};
-use hrc_control::{CellConfig, Clock, ControllerNode, ur10e_model};
+use hrc_config::{CellConfig, Clock, SolverChoice};
 use hrc_decision::{Mode, Phase};
 use hrc_msgs::{channels, hrc};
-use hrc_twin::PlantConfig;
-use hrc_twin::job::JobScenario;
-use hrc_twin::sim_node::{Pace, SimNodeConfig, run_sim};
+use hrc_node::{NodeKind, Shutdown};
+use hrc_sim::{Pace, ScenePlan, SimNodeConfig};
+use hrc_twin::{Plant, PlantConfig};
 
 use crate::DecisionNode;
-use crate::cell::{Assembled, CellError, assemble};
+use crate::cell::{Parts, controller, parts};
+use crate::harness::{CellError, Composition};
+use crate::job::JobScenario;
+use crate::nodes::{self, Sim, placement_words};
+use crate::observer::BusObserver;
 use crate::operator::{OperatorScript, Policy, Voice};
 
 /// Words per second of speech (150 words per minute).
@@ -125,39 +132,6 @@ pub struct RunOutcome {
     pub transcript: Vec<(f64, &'static str, String)>,
 }
 
-/// Publishes what the decision node produced; a check is answered by the twin at once
-/// (the plant waits) and what follows from it is published too. Returns what was said.
-fn flush(
-    lcm: &Lcm,
-    decision: &mut DecisionNode,
-    results: &hrc_bus::Subscription<hrc::PredictionResult>,
-    mut out: Vec<crate::Outgoing>,
-    now: i64,
-) -> Result<Vec<hrc::RobotUtterance>, CellError> {
-    let mut said = Vec::new();
-    while !out.is_empty() {
-        let batch = std::mem::take(&mut out);
-        crate::decision_node::publish(lcm, &batch).map_err(|x| CellError(format!("bus: {x}")))?;
-        for o in batch {
-            match o {
-                crate::Outgoing::Prediction(req) => loop {
-                    match results.recv_timeout(Duration::from_secs(30)) {
-                        Ok(Some(Ok(r))) if r.msg.request_id == req.request_id => {
-                            out.extend(decision.on_prediction(&r.msg, now));
-                            break;
-                        }
-                        Ok(Some(_)) => {}
-                        _ => return Err(CellError("the twin did not answer a check".into())),
-                    }
-                },
-                crate::Outgoing::Utterance(u) => said.push(u),
-                crate::Outgoing::Task(_) => {}
-            }
-        }
-    }
-    Ok(said)
-}
-
 /// The spoken side of a run: the transcript, the time spent speaking, and when the
 /// robot has finished speaking.
 #[derive(Default)]
@@ -182,6 +156,212 @@ fn speech_s(text: &str) -> f64 {
     text.split_whitespace().count() as f64 / WORDS_PER_S
 }
 
+/// Simulated time zero, fixed so that runs do not depend on the wall clock.
+const T0: i64 = 1_700_000_000_000_000;
+
+/// The conductor of a run: everything the plant's step hook needs and what it measured.
+struct Conductor {
+    lcm: Lcm,
+    signer: Signer,
+    decision: DecisionNode,
+    statuses: hrc_bus::Subscription<hrc::ControlStatus>,
+    results: hrc_bus::Subscription<hrc::PredictionResult>,
+    requests: hrc_bus::Subscription<hrc::OperatorRequest>,
+    states: hrc_bus::Subscription<hrc::Ur10eState>,
+    mocap: hrc_bus::Subscription<hrc::MocapFrame>,
+    observer: BusObserver,
+    rt: tokio::runtime::Runtime,
+    endpoint: SocketAddr,
+    voice_signer: Arc<LocalSigner>,
+    shutdown: Shutdown,
+    script: OperatorScript,
+    plan: ScenePlan,
+    seq: i64,
+    error: Option<CellError>,
+    speech: Speech,
+    next_action: Option<(f64, &'static str)>,
+    policy: Policy,
+    /// What the transcript last showed of the decision state.
+    logged: Option<(Phase, String)>,
+    /// The tool's distance to its goal, from the newest status.
+    task_error_m: f64,
+    task_started: Vec<Option<f64>>,
+    task_times: Vec<Option<f64>>,
+    job_started: Option<f64>,
+    job_end: Option<f64>,
+}
+
+fn fail(what: &str) -> CellError {
+    CellError::Failed(vec![(NodeKind::Voice, what.to_owned())])
+}
+
+impl Conductor {
+    /// Publishes what the decision node produced; a check is answered by the twin at
+    /// once (the plant waits) and what follows from it is published too. Returns what
+    /// was said.
+    fn flush(&mut self, mut out: Vec<crate::Outgoing>, now: i64) -> Result<Vec<hrc::RobotUtterance>, CellError> {
+        let mut said = Vec::new();
+        while !out.is_empty() {
+            let batch = std::mem::take(&mut out);
+            crate::decision_node::publish(&self.lcm, &self.signer, &batch).map_err(|x| CellError::setup("bus", x))?;
+            for o in batch {
+                match o {
+                    crate::Outgoing::Prediction(req) => loop {
+                        match self.results.recv_timeout(Duration::from_secs(30)) {
+                            Ok(Some(Ok(r))) if r.msg.request_id == req.request_id => {
+                                out.extend(self.decision.on_prediction(&r.msg, now));
+                                break;
+                            }
+                            Ok(Some(_)) => {}
+                            _ => return Err(fail("the twin did not answer a check")),
+                        }
+                    },
+                    crate::Outgoing::Utterance(u) => said.push(u),
+                    crate::Outgoing::Task(_) => {}
+                }
+            }
+        }
+        Ok(said)
+    }
+
+    /// One control period, after the plant stepped.
+    fn step(&mut self, plant: &mut Plant) {
+        if self.error.is_some() || self.job_end.is_some() {
+            self.shutdown.set();
+            return;
+        }
+        if let Err(e) = self.step_inner(plant) {
+            self.error = Some(e);
+            self.shutdown.set();
+        }
+    }
+
+    fn step_inner(&mut self, plant: &mut Plant) -> Result<(), CellError> {
+        self.seq += 1;
+        let t = plant.time_s();
+        let now = T0 + (t * 1e6).round() as i64;
+        let mut out = Vec::new();
+        // The controller's status for this step (it answered the state already).
+        loop {
+            match self.statuses.recv_timeout(Duration::from_secs(5)) {
+                Ok(Some(Ok(s))) => {
+                    self.task_error_m = s.msg.task_error_m;
+                    let done = s.msg.state_seq >= self.seq;
+                    out.extend(self.decision.on_status(&s.msg, now));
+                    if done {
+                        break;
+                    }
+                }
+                Ok(Some(Err(_))) => {}
+                _ => return Err(fail("the controller stopped answering")),
+            }
+        }
+        // What the bus carried up to this step (published before the controller's
+        // answer, so all of it is here).
+        while let Some(m) = self.mocap.try_recv() {
+            if let Ok(m) = m {
+                self.observer.on_mocap(&m.msg);
+            }
+        }
+        while let Some(s) = self.states.try_recv() {
+            if let Ok(s) = s {
+                self.observer.on_state(&s.msg);
+            }
+        }
+        out.extend(self.decision.on_tick(now));
+        // Publish, answering checks at once (a check costs no simulated time).
+        for u in self.flush(out, now)? {
+            let robot_initiated = u.reply_to == 0;
+            hear(&mut self.speech, t, u, robot_initiated);
+        }
+        // Progress of the job.
+        let v = self.decision.machine().view();
+        if self.logged.as_ref().is_none_or(|(phase, detail)| *phase != v.phase || *detail != v.detail) {
+            self.speech.transcript.push((
+                t,
+                "state",
+                format!("{:?}: {} (tool {:.3} m from goal)", v.phase, v.detail, self.task_error_m),
+            ));
+            self.logged = Some((v.phase, v.detail));
+        }
+        if self.job_started.is_none() && v.phase != Phase::Start {
+            self.job_started = Some(t);
+        }
+        if let Some(k) = v.task_index
+            && self.task_started[k].is_none()
+        {
+            self.task_started[k] = Some(t);
+        }
+        for (k, d) in self.decision.machine().done().iter().enumerate() {
+            if *d && self.task_times[k].is_none() {
+                self.task_times[k] = self.task_started[k].map(|s| t - s);
+            }
+        }
+        if v.phase == Phase::JobEnd {
+            self.job_end = Some(t);
+        }
+        // The TurtleBot, placed when its task starts (plus the participant's delay).
+        self.plan.observe(v.task_index, t);
+        for pl in self.plan.due(t) {
+            if plant.set_mocap_pose(&pl.body, pl.position_m, pl.quaternion_wxyz).is_ok() {
+                self.speech.transcript.push((t, "scene", placement_words(&pl.body, pl.position_m)));
+            }
+        }
+        // The operator.
+        self.policy.observe(v.phase, v.pending_proposal_id, v.task_index, t);
+        if self.next_action.is_none()
+            && let Some(intent) = self.policy.decide(&self.script, t, self.speech.quiet_until)
+        {
+            self.next_action = Some((t, intent));
+        }
+        if let Some((at, intent)) = self.next_action
+            && t >= at
+        {
+            self.next_action = None;
+            self.operator_says(intent, t, now)?;
+        }
+        Ok(())
+    }
+
+    /// The operator says `intent` at `t`: an HTTP request to the endpoint, answered before
+    /// the plant steps again.
+    fn operator_says(&mut self, intent: &'static str, t: f64, now: i64) -> Result<(), CellError> {
+        let words = crate::operator::spoken(intent, &[]);
+        self.speech.transcript.push((t, "operator", words.clone()));
+        self.speech.dialog_s += speech_s(&words);
+        // The request reaches the endpoint when the operator has finished speaking; the
+        // plant waits for the whole exchange.
+        let (tx, rx) = mpsc::channel();
+        let signer = self.voice_signer.clone();
+        let endpoint = self.endpoint;
+        self.rt.spawn(async move {
+            let mut voice = Voice::new(endpoint, Some(signer));
+            let _ = tx.send(voice.say(Some((intent, &[]))).await);
+        });
+        let req = loop {
+            match self.requests.recv_timeout(Duration::from_secs(10)) {
+                Ok(Some(Ok(r))) => break r.msg,
+                Ok(Some(Err(_))) => {}
+                _ => return Err(fail("the voice endpoint did not pass the request on")),
+            }
+        };
+        let spoken_s = speech_s(&words);
+        let now_spoken = now + (spoken_s * 1e6) as i64;
+        let out = self.decision.on_request(&req, now_spoken);
+        for u in self.flush(out, now_spoken)? {
+            hear(&mut self.speech, t + spoken_s, u, true);
+        }
+        let v = self.decision.machine().view();
+        self.policy.answered(v.phase, v.pending_proposal_id, v.task_index, t + spoken_s);
+        match rx.recv_timeout(Duration::from_secs(10)) {
+            Ok(Ok((200, _, _))) => Ok(()),
+            Ok(Ok((status, text, _))) => Err(fail(&format!("the endpoint answered {status}: {text}"))),
+            Ok(Err(x)) => Err(fail(&x)),
+            Err(_) => Err(fail("no HTTP answer from the endpoint")),
+        }
+    }
+}
+
 /// Runs the job once for `p` in `mode` and returns what happened. `timeout_s` bounds the
 /// simulated time.
 pub fn run_once(
@@ -192,266 +372,96 @@ pub fn run_once(
     scene: &std::path::Path,
     timeout_s: f64,
 ) -> Result<RunOutcome, CellError> {
-    let e = |what: &'static str| move |x: &dyn std::fmt::Display| CellError(format!("{what}: {x}"));
-    // Simulated time zero, fixed so that runs do not depend on the wall clock.
-    const T0: i64 = 1_700_000_000_000_000;
-    let Assembled { predictor, mut plant, mut decision } =
-        assemble(scenario, mode, cfg, scene, p.plant.clone(), 1, T0)?;
-    let lcm = Lcm::new(Some("memq://")).map_err(|x| e("bus")(&x))?;
-    let stop = Arc::new(AtomicBool::new(false));
-    let bus = |x: hrc_bus::BusError| CellError(format!("bus: {x}"));
-    // Subscriptions of the conductor, before anything is published.
-    let statuses = lcm.subscribe::<hrc::ControlStatus>(channels::CONTROL_STATUS, 1 << 12).map_err(bus)?;
-    let results = lcm.subscribe::<hrc::PredictionResult>(channels::PREDICTION_RESULT, 64).map_err(bus)?;
-    let requests = lcm.subscribe::<hrc::OperatorRequest>(channels::OPERATOR_REQUEST, 64).map_err(bus)?;
-
-    let controller = {
-        let (lcm, stop, cfg) = (lcm.clone(), stop.clone(), cfg.clone());
-        std::thread::spawn(move || -> Result<(), CellError> {
-            let model = ur10e_model().map_err(|x| CellError(x.to_string()))?;
-            let mut node = ControllerNode::new(cfg, model, Box::new(hrc_cbf::ActiveSetSolver::new(32, 256)))
-                .map_err(|x| CellError(x.to_string()))?;
-            hrc_control::run_clocked(&lcm, &mut node, &stop, Clock::State).map_err(|x| CellError(x.to_string()))?;
-            Ok(())
-        })
-    };
-    let twin = {
-        let (lcm, stop) = (lcm.clone(), stop.clone());
-        std::thread::spawn(move || -> Result<(), CellError> {
-            hrc_twin::twin_node::run_twin_clocked(&lcm, &predictor, &stop, Clock::State)
-                .map_err(|x| CellError(x.to_string()))?;
-            Ok(())
-        })
-    };
+    let Parts { predictor, plant, decision } = parts(scenario, mode, cfg, scene, p.plant.clone(), 1, T0)?;
+    let lcm = Lcm::new(Some("memq://")).map_err(|x| CellError::setup("bus", x))?;
+    let shutdown = Shutdown::new();
+    // The conductor's subscriptions, before anything is published.
+    let sub = |x: hrc_bus::BusError| CellError::setup("bus", x);
+    let statuses = lcm.subscribe::<hrc::ControlStatus>(channels::CONTROL_STATUS, 1 << 12).map_err(sub)?;
+    let results = lcm.subscribe::<hrc::PredictionResult>(channels::PREDICTION_RESULT, 64).map_err(sub)?;
+    let requests = lcm.subscribe::<hrc::OperatorRequest>(channels::OPERATOR_REQUEST, 64).map_err(sub)?;
+    let states = lcm.subscribe::<hrc::Ur10eState>(channels::UR10E_STATE, 1 << 12).map_err(sub)?;
+    let mocap = lcm.subscribe::<hrc::MocapFrame>(channels::MOCAP, 1 << 10).map_err(sub)?;
     // The voice endpoint, verifying every request against the operator's signer.
     let dir = std::env::temp_dir().join(format!("hrc-experiment-signer-{}-{}", std::process::id(), p.seed));
-    let signer = Arc::new(LocalSigner::generate(&dir, "amzn1.ask.skill.hrc-experiment").map_err(CellError)?);
+    let signer = LocalSigner::generate(&dir, "amzn1.ask.skill.hrc-experiment");
     let _ = std::fs::remove_dir_all(&dir);
-    let verifier = Arc::new(signer.verifier().map_err(CellError)?);
+    let signer = Arc::new(signer.map_err(|x| CellError::setup("the operator's signer", x))?);
+    let verifier = Arc::new(signer.verifier().map_err(|x| CellError::setup("the endpoint's verifier", x))?);
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").map_err(|x| CellError::setup("endpoint", x))?;
+    let endpoint = listener.local_addr().map_err(|x| CellError::setup("endpoint", x))?;
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .enable_all()
         .build()
-        .map_err(|x| e("runtime")(&x))?;
-    let gateway = Arc::new(BusGateway::new(&lcm).map_err(|x| e("gateway")(&x))?);
-    let listener = std::net::TcpListener::bind("127.0.0.1:0").map_err(|x| e("endpoint")(&x))?;
-    listener.set_nonblocking(true).map_err(|x| e("endpoint")(&x))?;
-    let endpoint: SocketAddr = listener.local_addr().map_err(|x| e("endpoint")(&x))?;
-    let server = {
-        let stop = stop.clone();
-        let gateway = gateway.clone();
-        rt.spawn(async move {
-            let listener = tokio::net::TcpListener::from_std(listener)?;
-            let shutdown = async move {
-                while !stop.load(Ordering::Relaxed) {
-                    tokio::time::sleep(Duration::from_millis(5)).await;
-                }
-            };
-            hrc_comms::serve(
-                listener,
-                EndpointConfig::new(Some(verifier)),
-                gateway,
-                Arc::new(EndpointStats::default()),
-                shutdown,
-            )
-            .await
-        })
-    };
-
-    // The conductor's state.
-    let mut seq = 0i64;
-    let mut out_err: Option<CellError> = None;
-    let mut speech = Speech::default();
-    let mut next_action: Option<(f64, &'static str)> = Some((0.5, names::START_JOB));
-    let mut policy = Policy::new();
-    // What the transcript last showed of the decision state, and the tool's distance to its goal.
-    let mut logged: Option<(Phase, String)> = None;
-    let mut task_error_m = 0.0;
-    let script = p.script(timeout_s);
-    let mut task_started: Vec<Option<f64>> = vec![None; scenario.tasks.len()];
-    let mut task_times: Vec<Option<f64>> = vec![None; scenario.tasks.len()];
-    let mut job_started: Option<f64> = None;
-    let mut job_end: Option<f64> = None;
-    let mut placed = vec![false; scenario.placements.len()];
-    let mut triggered: Vec<Option<f64>> = vec![None; scenario.placements.len()];
-    let mut min_clearance = f64::INFINITY;
-    let sim_cfg = SimNodeConfig {
-        pace: Pace::Simulated { t0_utime: T0 },
-        mocap_hz: 120.0,
-        robot_on_bus: true,
-        duration_s: Some(timeout_s),
-        command_timeout: Duration::from_secs(5),
-    };
-    let voice_signer = signer.clone();
-    let stop_sim = stop.clone();
-    let result = run_sim(&lcm, &mut plant, &sim_cfg, &stop_sim, |plant| {
-        if out_err.is_some() || job_end.is_some() {
-            stop.store(true, Ordering::Relaxed);
-            return;
-        }
-        seq += 1;
-        let t = plant.time_s();
-        let now = T0 + (t * 1e6).round() as i64;
-        let mut out = Vec::new();
-        // The controller's status for this step (it answered the state already).
-        loop {
-            match statuses.recv_timeout(Duration::from_secs(5)) {
-                Ok(Some(Ok(s))) => {
-                    if s.msg.qp_status == hrc::ControlStatus::QP_SOLVED {
-                        min_clearance = min_clearance.min(s.msg.min_clearance_m);
-                    }
-                    task_error_m = s.msg.task_error_m;
-                    let done = s.msg.state_seq >= seq;
-                    out.extend(decision.on_status(&s.msg, now));
-                    if done {
-                        break;
-                    }
-                }
-                Ok(Some(Err(_))) => {}
-                _ => {
-                    out_err = Some(CellError("the controller stopped answering".into()));
-                    return;
-                }
-            }
-        }
-        out.extend(decision.on_tick(now));
-        // Publish, answering checks at once (a check costs no simulated time).
-        let said = match flush(&lcm, &mut decision, &results, out, now) {
-            Ok(said) => said,
-            Err(x) => {
-                out_err = Some(x);
-                return;
-            }
-        };
-        for u in said {
-            let robot_initiated = u.reply_to == 0;
-            hear(&mut speech, t, u, robot_initiated);
-        }
-        // Progress of the job.
-        let v = decision.machine().view();
-        if logged.as_ref().is_none_or(|(phase, detail)| *phase != v.phase || *detail != v.detail) {
-            logged = Some((v.phase, v.detail.clone()));
-            speech.transcript.push((
-                t,
-                "state",
-                format!("{:?}: {} (tool {task_error_m:.3} m from goal)", v.phase, v.detail),
-            ));
-        }
-        if job_started.is_none() && v.phase != Phase::Start {
-            job_started = Some(t);
-        }
-        if let Some(k) = v.task_index
-            && task_started[k].is_none()
-        {
-            task_started[k] = Some(t);
-        }
-        for (k, d) in decision.machine().done().iter().enumerate() {
-            if *d && task_times[k].is_none() {
-                task_times[k] = task_started[k].map(|s| t - s);
-            }
-        }
-        if v.phase == Phase::JobEnd {
-            job_end = Some(t);
-        }
-        // The TurtleBot, placed when its task starts (plus the participant's delay).
-        for (k, pl) in scenario.placements.iter().enumerate() {
-            if triggered[k].is_none() && v.task_index.is_some_and(|i| i + 1 >= pl.when_task_starts) {
-                triggered[k] = Some(t + p.placement_delay_s);
-            }
-            if !placed[k] && triggered[k].is_some_and(|at| t >= at) {
-                placed[k] = true;
-                let pos = [
-                    pl.position_m[0] + p.placement_offset_m[0],
-                    pl.position_m[1] + p.placement_offset_m[1],
-                    pl.position_m[2],
-                ];
-                let _ = plant.set_mocap_pose(&pl.body, pos, [1.0, 0.0, 0.0, 0.0]);
-                speech.transcript.push((
-                    t,
-                    "scene",
-                    format!("the operator puts the {} at ({:.2}, {:.2})", pl.body, pos[0], pos[1]),
-                ));
-            }
-        }
-        // The operator.
-        policy.observe(v.phase, v.pending_proposal_id, v.task_index, t);
-        if next_action.is_none()
-            && let Some(intent) = policy.decide(&script, t, speech.quiet_until)
-        {
-            next_action = Some((t, intent));
-        }
-        if let Some((at, intent)) = next_action
-            && t >= at
-        {
-            next_action = None;
-            let words = crate::operator::spoken(intent, &[]);
-            let words = words.as_str();
-            speech.transcript.push((t, "operator", words.to_owned()));
-            speech.dialog_s += speech_s(words);
-            // The request reaches the endpoint when the operator has finished speaking;
-            // the plant waits for the whole exchange.
-            let (tx, rx) = mpsc::channel();
-            let signer = voice_signer.clone();
-            let intent_owned = intent.to_owned();
-            rt.spawn(async move {
-                let mut voice = Voice::new(endpoint, Some(signer));
-                let _ = tx.send(voice.say(Some((intent_owned.as_str(), &[]))).await);
-            });
-            let req = loop {
-                match requests.recv_timeout(Duration::from_secs(10)) {
-                    Ok(Some(Ok(r))) => break r.msg,
-                    Ok(Some(Err(_))) => {}
-                    _ => {
-                        out_err = Some(CellError("the voice endpoint did not pass the request on".into()));
-                        return;
-                    }
-                }
-            };
-            let now_spoken = now + (speech_s(words) * 1e6) as i64;
-            let out = decision.on_request(&req, now_spoken);
-            match flush(&lcm, &mut decision, &results, out, now_spoken) {
-                Ok(said) => {
-                    for u in said {
-                        hear(&mut speech, t + speech_s(words), u, true);
-                    }
-                }
-                Err(x) => {
-                    out_err = Some(x);
-                    return;
-                }
-            }
-            let v = decision.machine().view();
-            policy.answered(v.phase, v.pending_proposal_id, v.task_index, t + speech_s(words));
-            match rx.recv_timeout(Duration::from_secs(10)) {
-                Ok(Ok((200, _, _))) => {}
-                Ok(Ok((status, text, _))) => {
-                    out_err = Some(CellError(format!("the endpoint answered {status}: {text}")))
-                }
-                Ok(Err(x)) => out_err = Some(CellError(x)),
-                Err(_) => out_err = Some(CellError("no HTTP answer from the endpoint".into())),
-            }
-        }
-    });
-    stop.store(true, Ordering::Relaxed);
-    let _ = controller.join();
-    let _ = twin.join();
-    let _ = rt.block_on(server);
-    result.map_err(|x| e("plant")(&x))?;
-    if let Some(x) = out_err {
+        .map_err(|x| CellError::setup("runtime", x))?;
+    let conductor = Arc::new(Mutex::new(Conductor {
+        lcm: lcm.clone(),
+        signer: Signer::new(hrc_node::random_id(), None),
+        decision,
+        statuses,
+        results,
+        requests,
+        states,
+        mocap,
+        observer: BusObserver::new(cfg).map_err(|x| CellError::Setup { what: "observer".into(), source: x })?,
+        rt,
+        endpoint,
+        voice_signer: signer,
+        shutdown: shutdown.clone(),
+        script: p.script(timeout_s),
+        plan: scenario.scene_plan(Some(p.placement_delay_s), p.placement_offset_m),
+        seq: 0,
+        error: None,
+        speech: Speech::default(),
+        next_action: Some((0.5, names::START_JOB)),
+        policy: Policy::new(),
+        logged: None,
+        task_error_m: 0.0,
+        task_started: vec![None; scenario.tasks.len()],
+        task_times: vec![None; scenario.tasks.len()],
+        job_started: None,
+        job_end: None,
+    }));
+    let mut c = Composition::new(None);
+    c.add(controller(cfg, SolverChoice::ActiveSet, Clock::State)?);
+    c.add(nodes::Twin { predictor, clock: Clock::State });
+    c.add(nodes::Voice { decision: None, endpoint: EndpointConfig::new(Some(verifier)), listener, sink: None });
+    let mut sim = Sim::new(
+        plant,
+        SimNodeConfig {
+            pace: Pace::Simulated { t0_utime: T0 },
+            mocap_hz: 120.0,
+            robot_on_bus: true,
+            mocap_on_bus: true,
+            duration_s: Some(timeout_s),
+            command_timeout: Duration::from_secs(5),
+        },
+    );
+    let hook = conductor.clone();
+    sim.hook = Some(Box::new(move |plant| hook.lock().unwrap_or_else(PoisonError::into_inner).step(plant)));
+    c.add(sim);
+    c.run(&lcm, &shutdown)?;
+    let c = Arc::try_unwrap(conductor)
+        .map_err(|_| fail("the conductor is still in use"))?
+        .into_inner()
+        .unwrap_or_else(PoisonError::into_inner);
+    if let Some(x) = c.error {
         return Err(x);
     }
-    let start = job_started.unwrap_or(0.0);
-    let end = job_end.unwrap_or(timeout_s);
+    let start = c.job_started.unwrap_or(0.0);
+    let end = c.job_end.unwrap_or(timeout_s);
+    let (objects, _) = c.observer.summary();
     Ok(RunOutcome {
         job_s: end - start,
-        ended: job_end.is_some(),
-        task_times_s: task_times,
-        relaxations_accepted: decision.machine().stats().relaxations_accepted,
-        min_clearance_m: min_clearance,
-        dialog_s: speech.dialog_s,
+        ended: c.job_end.is_some(),
+        task_times_s: c.task_times,
+        relaxations_accepted: c.decision.machine().stats().relaxations_accepted,
+        min_clearance_m: objects.iter().map(|(_, d)| *d).fold(f64::INFINITY, f64::min),
+        dialog_s: c.speech.dialog_s,
         transcript: {
             // Speech is scheduled when the speaker is free, so lines can be out of order.
-            let mut t = speech.transcript;
+            let mut t = c.speech.transcript;
             t.sort_by(|a, b| a.0.total_cmp(&b.0));
             t
         },

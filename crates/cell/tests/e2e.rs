@@ -3,19 +3,19 @@
 //! bus, and an operator that sends signed Alexa request envelopes to the endpoint.
 
 use std::net::SocketAddr;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, mpsc};
-use std::thread::JoinHandle;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use hrc_bus::{AnyOnChannel, Lcm, Subscription};
-use hrc_cell::cell::{CellError, CellOptions, CellReport, run_cell};
-use hrc_cell::operator::{Transcript, Voice};
+use hrc_cell::cell::{CellOptions, CellReport, DecisionReport, RunningCell, start_cell};
+use hrc_cell::job::JobScenario;
+use hrc_cell::operator::Voice;
 use hrc_comms::intents::names;
 use hrc_comms::signer::LocalSigner;
 use hrc_decision::Mode;
 use hrc_msgs::{AnyMessage, channels, hrc};
-use hrc_twin::job::JobScenario;
+use hrc_node::Shutdown;
 
 /// One pick and one place; the TurtleBot stands beside the place from the start, so the
 /// place needs a relaxation.
@@ -43,10 +43,10 @@ position_m = [-1.35, 0.9, 0.30]
 
 struct Cell {
     lcm: Lcm,
-    stop: Arc<AtomicBool>,
+    stop: Shutdown,
     endpoint: SocketAddr,
     signer: Arc<LocalSigner>,
-    handle: Option<JoinHandle<Result<CellReport, CellError>>>,
+    running: Option<RunningCell>,
     rt: tokio::runtime::Runtime,
     voice: Voice,
 }
@@ -64,30 +64,28 @@ impl Cell {
         let scenario = JobScenario::from_toml(BLOCKED_PLACE, "e2e").expect("scenario");
         let signer = signer();
         let lcm = Lcm::new(Some("memq://")).expect("memq");
-        let stop = Arc::new(AtomicBool::new(false));
-        let (tx, rx) = mpsc::channel();
+        let stop = Shutdown::new();
         let endpoint = hrc_comms::EndpointConfig::new(Some(Arc::new(signer.verifier().expect("verifier"))));
         let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+        let endpoint_addr = listener.local_addr().expect("address");
         let mut opts = CellOptions::new(scenario, mode, endpoint, listener).expect("options");
         opts.twin_threads = 1;
-        opts.ready = Some(tx);
-        let handle = {
-            let (lcm, stop) = (lcm.clone(), stop.clone());
-            std::thread::spawn(move || run_cell(opts, &lcm, &stop, &Arc::new(Transcript::new(false))))
-        };
-        let endpoint = rx.recv_timeout(Duration::from_secs(60)).expect("the cell comes up");
+        // Returns when every node has announced on the bus that it runs.
+        let running = start_cell(opts, &lcm, &stop).expect("the cell comes up");
         let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
-        let voice = Voice::new(endpoint, Some(signer.clone()));
-        Cell { lcm, stop, endpoint, signer, handle: Some(handle), rt, voice }
+        let voice = Voice::new(endpoint_addr, Some(signer.clone()));
+        Cell { lcm, stop, endpoint: endpoint_addr, signer, running: Some(running), rt, voice }
     }
 
     fn say(&mut self, intent: &str, slots: &[(&str, &str)]) -> (u16, String, bool) {
         self.rt.block_on(self.voice.say(Some((intent, slots)))).expect("the endpoint answers")
     }
 
-    fn finish(mut self) -> CellReport {
-        self.stop.store(true, Ordering::Relaxed);
-        self.handle.take().expect("running").join().expect("no panic").expect("the cell ran")
+    fn finish(mut self) -> (CellReport, DecisionReport) {
+        self.stop.set();
+        let report = self.running.take().expect("running").join().expect("the cell ran");
+        let decision = report.decision.clone().expect("the decision layer ran here");
+        (report, decision)
     }
 }
 
@@ -158,9 +156,9 @@ fn a_blocked_place_is_explained_proposed_accepted_and_done_within_the_relaxed_li
             std::iter::from_fn(|| speech.try_recv()).filter_map(|u| u.ok()).map(|u| u.msg.text).collect();
         panic!("the job did not end; the robot said {said:#?}");
     }
-    let report = c.finish();
-    assert_eq!(report.done, vec![true, true]);
-    assert_eq!(report.stats.relaxations_accepted, 1);
+    let (report, d) = c.finish();
+    assert_eq!(d.done, vec![true, true]);
+    assert_eq!(d.stats.relaxations_accepted, 1);
     assert_eq!(report.contact_steps, 0, "no contact");
     // The relaxed motion never came closer than its own limit (1 mm for the plant's
     // tracking, the tolerance the control layer's safety test states).
@@ -190,9 +188,9 @@ fn no_returns_to_idle_and_continue_asks_again() {
     // Continue checks the same place again: the same question comes back as the reply.
     let (_, text, open) = c.say(names::CONTINUE, &[]);
     assert!(text.ends_with("Shall I?") && open, "{text} (open {open})");
-    let report = c.finish();
-    assert_eq!(report.done, vec![false, false]);
-    assert_eq!(report.stats.proposals_rejected, 1);
+    let (_, d) = c.finish();
+    assert_eq!(d.done, vec![false, false]);
+    assert_eq!(d.stats.proposals_rejected, 1);
 }
 
 #[test]
@@ -279,15 +277,15 @@ fn one_way_mode_fails_the_blocked_place_without_a_word() {
     std::thread::sleep(Duration::from_millis(300));
     let (_, why, _) = c.say(names::WHY, &[]);
     assert!(why.contains("one-way"), "{why}");
-    let report = c.finish();
+    let (_, d) = c.finish();
     assert_eq!(checks.stats().received, 0, "one-way never asks the twin");
     while let Some(Ok(u)) = speech.try_recv() {
         assert_ne!(u.msg.kind, hrc::RobotUtterance::KIND_PROPOSAL, "{}", u.msg.text);
         assert!(u.msg.reply_to != 0 || !u.msg.text.contains("stuck"), "announced the failure: {}", u.msg.text);
     }
-    assert_eq!(report.done, vec![false, false]);
-    assert_eq!(report.stats.failures, 1);
-    assert_eq!(report.stats.proposals, 0);
+    assert_eq!(d.done, vec![false, false]);
+    assert_eq!(d.stats.failures, 1);
+    assert_eq!(d.stats.proposals, 0);
 }
 
 #[test]
@@ -349,7 +347,7 @@ fn forged_stale_foreign_and_malformed_requests_get_400_and_nothing_reaches_the_b
     assert!(text.starts_with("I did not understand"), "{text}");
     let (_, text, _) = c.say(names::YES, &[]);
     assert!(text.contains("not asked you anything"), "{text}");
-    let report = c.finish();
+    let (report, _) = c.finish();
     assert_eq!(report.endpoint.refused.load(Ordering::Relaxed), 7);
     assert_eq!(requests.stats().received, 2);
 }

@@ -4,9 +4,9 @@
 use std::path::PathBuf;
 
 use hrc_cell::experiment::{Participant, run_once};
-use hrc_control::CellConfig;
+use hrc_cell::job::JobScenario;
+use hrc_config::CellConfig;
 use hrc_decision::Mode;
-use hrc_twin::job::JobScenario;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")

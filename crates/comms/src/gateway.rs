@@ -9,6 +9,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
+use hrc_bus::auth::Signer;
 use hrc_bus::{BusError, Lcm, now_utime};
 use hrc_msgs::{channels, hrc};
 use tokio::sync::oneshot;
@@ -35,6 +36,7 @@ type Listeners = Arc<Mutex<Vec<mpsc::Sender<hrc::RobotUtterance>>>>;
 /// Sends operator requests and routes the replies. One router thread per gateway.
 pub struct BusGateway {
     lcm: Lcm,
+    signer: Arc<Signer>,
     waiting: Waiters,
     listeners: Listeners,
     next_id: AtomicI64,
@@ -90,9 +92,9 @@ pub struct Ask {
 }
 
 impl BusGateway {
-    /// A gateway on `lcm`. Request ids start from the clock so that two gateways (a
-    /// shell and the voice endpoint) do not collide.
-    pub fn new(lcm: &Lcm) -> Result<BusGateway, GatewayError> {
+    /// A gateway on `lcm` whose requests `signer` stamps. Request ids start from the
+    /// clock so that two gateways (a shell and the voice endpoint) do not collide.
+    pub fn new(lcm: &Lcm, signer: Arc<Signer>) -> Result<BusGateway, GatewayError> {
         let utterances = lcm.subscribe::<hrc::RobotUtterance>(channels::ROBOT_UTTERANCE, 256)?;
         let waiting: Waiters = Arc::default();
         let listeners: Listeners = Arc::default();
@@ -131,6 +133,7 @@ impl BusGateway {
         };
         Ok(BusGateway {
             lcm: lcm.clone(),
+            signer,
             waiting,
             listeners,
             next_id: AtomicI64::new(now_utime().saturating_mul(1000)),
@@ -162,6 +165,7 @@ impl BusGateway {
             num_slots: slots.len() as i8,
             slots,
             text: ask.text.clone(),
+            auth: hrc::Auth::default(),
         }
     }
 
@@ -171,7 +175,7 @@ impl BusGateway {
         let msg = self.message(ask);
         self.waiting.lock().unwrap_or_else(PoisonError::into_inner).waiting.insert(msg.request_id, waiter);
         let guard = WaitGuard { gateway: self, id: msg.request_id };
-        self.lcm.publish(channels::OPERATOR_REQUEST, &msg)?;
+        self.lcm.publish_signed(channels::OPERATOR_REQUEST, &msg, &self.signer)?;
         Ok(guard)
     }
 

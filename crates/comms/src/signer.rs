@@ -133,12 +133,17 @@ impl LocalSigner {
             ],
         )?;
         openssl(dir, &["pkcs8", "-topk8", "-nocrypt", "-in", "leaf.key", "-outform", "DER", "-out", "leaf.pk8"])?;
+        std::fs::write(dir.join(SKILL_ID_FILE), skill_id).map_err(|e| format!("{}: {e}", dir.display()))?;
+        LocalSigner::load(dir)
+    }
+
+    /// The signer [`LocalSigner::generate`] left in `dir`.
+    pub fn load(dir: &Path) -> Result<LocalSigner, String> {
         let read = |name: &str| std::fs::read(dir.join(name)).map_err(|e| format!("{}: {e}", dir.join(name).display()));
         let pk8 = read("leaf.pk8")?;
         let key = ring::signature::RsaKeyPair::from_pkcs8(&pk8).map_err(|e| format!("the leaf key: {e}"))?;
-        let mut chain_pem = read("leaf.pem")?;
-        chain_pem.extend(read("root.pem")?);
-        Ok(LocalSigner { key, chain_pem, root_pem: read("root.pem")?, skill_id: skill_id.to_owned() })
+        let (chain_pem, root_pem, skill_id) = public_parts(dir)?;
+        Ok(LocalSigner { key, chain_pem, root_pem, skill_id })
     }
 
     /// The skill id its requests carry.
@@ -172,9 +177,35 @@ impl LocalSigner {
 
     /// A verifier that trusts only this signer's root and allows its skill id.
     pub fn verifier(&self) -> Result<Verifier, String> {
-        let roots = hrc_alexa_verify::load_trust_roots_pem(&self.root_pem).map_err(|e| e.to_string())?;
-        let config = VerifierConfig::new(vec![self.skill_id.clone()], roots);
-        let fetcher = StaticFetcher::default().with(LOCAL_CERT_URL, self.chain_pem.clone())?;
-        Verifier::new(config, Arc::new(fetcher)).map_err(|e| e.to_string())
+        local_verifier(&self.chain_pem, &self.root_pem, &self.skill_id)
     }
+}
+
+/// The file of a signer's directory that holds its skill id.
+const SKILL_ID_FILE: &str = "skill_id";
+
+/// The public parts of the signer in `dir`: its chain (leaf, root), its root and the
+/// skill id its requests carry.
+fn public_parts(dir: &Path) -> Result<(Vec<u8>, Vec<u8>, String), String> {
+    let read = |name: &str| std::fs::read(dir.join(name)).map_err(|e| format!("{}: {e}", dir.join(name).display()));
+    let root_pem = read("root.pem")?;
+    let mut chain_pem = read("leaf.pem")?;
+    chain_pem.extend(&root_pem);
+    let skill_id = String::from_utf8(read(SKILL_ID_FILE)?).map_err(|_| format!("{}: not UTF-8", SKILL_ID_FILE))?;
+    Ok((chain_pem, root_pem, skill_id.trim().to_owned()))
+}
+
+/// A verifier that trusts only the signer whose public parts are in `dir` (made by
+/// [`LocalSigner::generate`]; the private key is not read), for an endpoint that a
+/// scripted operator in another process talks to.
+pub fn verifier_for_dir(dir: &Path) -> Result<Verifier, String> {
+    let (chain_pem, root_pem, skill_id) = public_parts(dir)?;
+    local_verifier(&chain_pem, &root_pem, &skill_id)
+}
+
+fn local_verifier(chain_pem: &[u8], root_pem: &[u8], skill_id: &str) -> Result<Verifier, String> {
+    let roots = hrc_alexa_verify::load_trust_roots_pem(root_pem).map_err(|e| e.to_string())?;
+    let config = VerifierConfig::new(vec![skill_id.to_owned()], roots);
+    let fetcher = StaticFetcher::default().with(LOCAL_CERT_URL, chain_pem.to_vec())?;
+    Verifier::new(config, Arc::new(fetcher)).map_err(|e| e.to_string())
 }

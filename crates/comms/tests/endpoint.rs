@@ -61,7 +61,8 @@ async fn start(cfg: EndpointConfig) -> Endpoint {
     let lcm = Lcm::new(Some("memq://")).expect("memq");
     let stop = Arc::new(AtomicBool::new(false));
     let responder = responder(&lcm, stop.clone());
-    let gateway = Arc::new(BusGateway::new(&lcm).expect("gateway"));
+    let signer = Arc::new(hrc_bus::auth::Signer::new(7, None));
+    let gateway = Arc::new(BusGateway::new(&lcm, signer).expect("gateway"));
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
     let addr = listener.local_addr().expect("addr");
     let stats = Arc::new(EndpointStats::default());

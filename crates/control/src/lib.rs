@@ -1,22 +1,19 @@
-//! The live control layer (DESIGN.md §2): the cell configuration, the controller node
-//! around the CBF-QP, and its loop on the bus.
+//! The live control layer: the controller node around the CBF-QP, and its loop on the
+//! bus. The configuration and everything the controller shares with the twin (the
+//! obstacles, the CBF-QP and its solver, the body trackers) are in `hrc-config`.
 //!
-//! - [`config`]: `config/cell.toml`, every safety value required and range-checked;
 //! - [`node`]: [`ControllerNode`], message in, command and status out, explicit clock;
-//! - [`run`]: the loop on an [`hrc_bus::Lcm`]: one tick per UR10e state (500 Hz), and a
-//!   watchdog tick every period without one.
+//! - [`run`]: the loop on the bus: one QP per UR10e state (500 Hz); in a period without
+//!   a state only the watchdog acts.
 
-pub mod config;
 pub mod node;
 
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration;
-
-use hrc_bus::{BusError, Lcm, now_utime};
+use hrc_bus::{BusError, now_utime};
+use hrc_config::{Clock, ConfigError};
 use hrc_msgs::{channels, hrc};
+use hrc_node::{Direction, NodeContext};
 
-pub use config::{CellConfig, ConfigError};
-pub use node::{BodyTracker, ControlTask, ControllerNode, TaskRejection, task_from_msg};
+pub use node::{ControlTask, ControllerNode, TaskRejection, body_sample, task_from_msg};
 
 /// Errors of the control layer.
 #[derive(Debug)]
@@ -66,17 +63,6 @@ impl From<BusError> for Error {
     }
 }
 
-/// The home configuration of the cell (tool above the pick area, pointing down), rad.
-pub const HOME_Q_RAD: [f64; 6] = [0.0, -1.9, 1.9, -std::f64::consts::FRAC_PI_2, -std::f64::consts::FRAC_PI_2, 0.0];
-
-/// The shipped UR10e description.
-pub const UR10E_URDF: &str = include_str!("../../../models/urdf/ur10e.urdf");
-
-/// The UR10e model from the shipped URDF, TCP at the gripper tip.
-pub fn ur10e_model() -> Result<hrc_kinematics::RobotModel, Error> {
-    Ok(hrc_kinematics::RobotModel::from_urdf_str(UR10E_URDF, "tcp")?)
-}
-
 /// A position task as the decision layer sends it: tool centre point to `goal_m`
 /// (world frame) within `tolerance_m`, at `speed_scale` of the joint speed limits, with
 /// the configured clearances.
@@ -122,79 +108,110 @@ pub struct RunStats {
     pub rejected_tasks: u64,
 }
 
-/// Where the controller's loop takes the time from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Clock {
-    /// The wall clock (a real robot, a real-time plant): the watchdog ticks when states
-    /// stop.
-    Wall,
-    /// The newest UR10e state's `utime` (a plant on simulated time): a tick per state,
-    /// none without one (the plant is paused, not lost).
-    State,
-}
-
-/// Runs the controller on `lcm` until `stop` is set, on the wall clock.
-pub fn run(lcm: &Lcm, node: &mut ControllerNode, stop: &AtomicBool) -> Result<RunStats, Error> {
-    run_clocked(lcm, node, stop, Clock::Wall)
-}
-
-/// [`run`] with the clock chosen.
-pub fn run_clocked(lcm: &Lcm, node: &mut ControllerNode, stop: &AtomicBool, clock: Clock) -> Result<RunStats, Error> {
-    let states = lcm.subscribe::<hrc::Ur10eState>(channels::UR10E_STATE, 64)?;
-    let mocap = lcm.subscribe::<hrc::MocapFrame>(channels::MOCAP, 64)?;
-    let tasks = lcm.subscribe::<hrc::ActiveTask>(channels::ACTIVE_TASK, 64)?;
+/// Runs the controller on the bus until the context's shutdown: one QP per UR10e
+/// state (the newest, when several queued up), its command and status published at
+/// once. With [`Clock::Wall`], a period without a state runs only the watchdog, which
+/// commands zero once the newest state is too old; with [`Clock::State`] (a plant on
+/// simulated time) nothing happens between states.
+pub fn run(ctx: &NodeContext, node: &mut ControllerNode, clock: Clock) -> Result<RunStats, Error> {
+    let lcm = &ctx.lcm;
+    let states = lcm.subscribe_guarded::<hrc::Ur10eState>(channels::UR10E_STATE, 64, ctx.guard())?;
+    let mocap = lcm.subscribe_guarded::<hrc::MocapFrame>(channels::MOCAP, 64, ctx.guard())?;
+    let tasks = lcm.subscribe_guarded::<hrc::ActiveTask>(channels::ACTIVE_TASK, 64, ctx.guard())?;
     let bridges = lcm.subscribe::<hrc::BridgeStatus>(channels::BRIDGE_STATUS, 64)?;
-    let period = Duration::from_secs_f64(node.config().cbf.dt_s);
+    let h = &ctx.health;
+    let (in_state, in_mocap, in_task, in_bridge) = (
+        h.stream(channels::UR10E_STATE, Direction::In),
+        h.stream(channels::MOCAP, Direction::In),
+        h.stream(channels::ACTIVE_TASK, Direction::In),
+        h.stream(channels::BRIDGE_STATUS, Direction::In),
+    );
+    let (out_cmd, out_status) = (
+        h.stream(channels::JOINT_VELOCITY_COMMAND, Direction::Out),
+        h.stream(channels::CONTROL_STATUS, Direction::Out),
+    );
+    let rejected = h.counter("tasks_rejected");
+    let period = std::time::Duration::from_secs_f64(node.config().cbf.dt_s);
     let mut stats = RunStats::default();
-    while !stop.load(Ordering::Relaxed) {
+    h.ready();
+    while !ctx.shutdown.is_set() {
         let first = states.recv_timeout(period)?;
-        if clock == Clock::State && first.is_none() {
-            continue;
-        }
-        // Use the newest state; undecodable ones are counted by the subscription.
-        let mut newest = first.and_then(Result::ok);
+        let wall = now_utime();
+        h.beat(wall);
+        // The newest state; undecodable or refused ones are counted by the subscription.
+        let mut newest = first.and_then(Result::ok).map(|s| s.msg);
         while let Some(s) = states.try_recv() {
             if let Ok(s) = s {
-                newest = Some(s);
+                newest = Some(s.msg);
             }
         }
+        if newest.is_some() {
+            h.count(in_state);
+        }
         let now = match (clock, &newest) {
-            (Clock::State, Some(s)) => s.msg.utime,
-            _ => now_utime(),
+            (Clock::State, Some(s)) => s.utime,
+            (Clock::State, None) => continue,
+            (Clock::Wall, _) => wall,
         };
         while let Some(m) = mocap.try_recv() {
             if let Ok(m) = m {
+                h.count(in_mocap);
                 node.on_mocap(&m.msg, now);
             }
         }
         while let Some(b) = bridges.try_recv() {
             if let Ok(b) = b {
+                h.count(in_bridge);
                 node.on_bridge_status(&b.msg, now);
             }
         }
         while let Some(t) = tasks.try_recv() {
-            if let Ok(t) = t
-                && node.on_task(&t.msg).is_err()
-            {
-                stats.rejected_tasks += 1;
+            if let Ok(t) = t {
+                h.count(in_task);
+                if node.on_task(&t.msg).is_err() {
+                    stats.rejected_tasks += 1;
+                    h.add(rejected, 1);
+                }
             }
         }
-        if let Some(s) = newest {
-            node.on_state(&s.msg, now);
-        }
-        let (cmd, status) = node.tick(if clock == Clock::State { now } else { now_utime() });
-        stats.ticks += 1;
-        if status.flags
-            & (hrc::ControlStatus::FLAG_STATE_STALE
-                | hrc::ControlStatus::FLAG_MOCAP_STALE
-                | hrc::ControlStatus::FLAG_NONFINITE_INPUT
-                | hrc::ControlStatus::FLAG_BRIDGE_UNHEALTHY)
-            != 0
-        {
+        let out = match newest {
+            Some(s) => {
+                node.on_state(&s, now);
+                stats.ticks += 1;
+                Some(node.tick(now))
+            }
+            None => node.watchdog(now),
+        };
+        let Some((cmd, status)) = out else { continue };
+        if status.flags & HOLD_FLAGS != 0 {
             stats.watchdog_ticks += 1;
+            h.degraded(hold_reason(status.flags));
+        } else {
+            h.recovered();
         }
-        lcm.publish(channels::JOINT_VELOCITY_COMMAND, cmd)?;
-        lcm.publish(channels::CONTROL_STATUS, status)?;
+        ctx.publish(channels::JOINT_VELOCITY_COMMAND, cmd)?;
+        ctx.publish(channels::CONTROL_STATUS, status)?;
+        h.count(out_cmd);
+        h.count(out_status);
     }
     Ok(stats)
+}
+
+/// Flags that make the controller command zero.
+const HOLD_FLAGS: i32 = hrc::ControlStatus::FLAG_STATE_STALE
+    | hrc::ControlStatus::FLAG_MOCAP_STALE
+    | hrc::ControlStatus::FLAG_NONFINITE_INPUT
+    | hrc::ControlStatus::FLAG_BRIDGE_UNHEALTHY;
+
+/// Why the controller holds zero, for its node status.
+fn hold_reason(flags: i32) -> &'static str {
+    if flags & hrc::ControlStatus::FLAG_STATE_STALE != 0 {
+        "holding zero: no fresh robot state"
+    } else if flags & hrc::ControlStatus::FLAG_NONFINITE_INPUT != 0 {
+        "holding zero: an input is not finite"
+    } else if flags & hrc::ControlStatus::FLAG_BRIDGE_UNHEALTHY != 0 {
+        "holding zero: a hardware bridge is unhealthy"
+    } else {
+        "holding zero: mocap is stale"
+    }
 }

@@ -13,13 +13,14 @@
 
 use std::time::Instant;
 
-use nalgebra::{Point3, Quaternion, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{Point3, Vector6};
 
-use hrc_cbf::{CbfController, CbfStatus, Obstacle, ObstacleKind, QpSolver, Relaxation, TaskSpec};
+use hrc_cbf::{CbfController, CbfStatus, Obstacle, QpSolver, Relaxation, TaskSpec};
+use hrc_config::{
+    BodyPose, BodySample, BodyTracker, CellConfig, SolverChoice, cbf_controller, fill_obstacles, solver_for,
+};
 use hrc_kinematics::RobotModel;
 use hrc_msgs::hrc;
-
-use crate::config::CellConfig;
 
 /// A task as the controller executes it.
 #[derive(Debug, Clone, PartialEq)]
@@ -39,6 +40,11 @@ pub struct ControlTask {
     pub speed_scale: f64,
     /// Clearance in force per configured obstacle (same order as the configuration), m.
     pub clearance_m: Vec<f64>,
+}
+
+/// A wire rigid body as a tracker sample.
+pub fn body_sample(b: &hrc::RigidBody) -> BodySample {
+    BodySample { position_m: b.position_m, quaternion_wxyz: b.quaternion_wxyz, tracking_valid: b.tracking_valid }
 }
 
 /// Why a task was refused.
@@ -151,72 +157,6 @@ pub fn task_from_msg(cfg: &CellConfig, msg: &hrc::ActiveTask) -> Result<ControlT
     })
 }
 
-/// A tracked rigid body: newest valid pose, a velocity estimated from successive
-/// positions, and the time of the newest sample. Shared by the controller and the twin.
-#[derive(Debug, Clone, PartialEq)]
-pub struct BodyTracker {
-    /// The rigid body's name.
-    pub name: String,
-    /// When the newest valid sample arrived, µs (`None` before the first).
-    pub last_utime: Option<i64>,
-    /// Position, world frame, m.
-    pub position: Point3<f64>,
-    /// Orientation, unit quaternion w x y z.
-    pub quaternion_wxyz: [f64; 4],
-    /// Estimated velocity, world frame, m/s.
-    pub velocity: Vector3<f64>,
-}
-
-impl BodyTracker {
-    /// A body not seen yet.
-    pub fn new(name: &str) -> Self {
-        BodyTracker {
-            name: name.to_owned(),
-            last_utime: None,
-            position: Point3::origin(),
-            quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
-            velocity: Vector3::zeros(),
-        }
-    }
-
-    /// Takes a sample received at `utime`. Samples that are lost (tracking invalid), not
-    /// finite or with a degenerate quaternion are ignored, so the body ages. Returns
-    /// whether the sample was finite.
-    pub fn update(&mut self, utime: i64, body: &hrc::RigidBody) -> bool {
-        let p = Point3::from(body.position_m);
-        let q = body.quaternion_wxyz;
-        let finite = p.coords.iter().all(|v| v.is_finite()) && q.iter().all(|v| v.is_finite());
-        let norm = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
-        if !(finite && body.tracking_valid && norm > 0.5 && norm < 1.5) {
-            return finite;
-        }
-        if let Some(prev) = self.last_utime {
-            let dt = (utime - prev) as f64 * 1e-6;
-            if dt > 1e-4 {
-                // First-order low-pass of the finite-difference velocity (time constant ~25 ms).
-                let raw = (p - self.position) / dt;
-                let a = (dt / 0.025).min(1.0);
-                self.velocity += (raw - self.velocity) * a;
-            }
-        }
-        self.position = p;
-        self.quaternion_wxyz = q;
-        self.last_utime = Some(utime);
-        true
-    }
-
-    /// The orientation as a rotation.
-    pub fn rotation(&self) -> UnitQuaternion<f64> {
-        let q = self.quaternion_wxyz;
-        UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]))
-    }
-
-    /// Age of the newest sample at `now`, s (∞ before the first).
-    pub fn age_s(&self, now: i64) -> f64 {
-        self.last_utime.map_or(f64::INFINITY, |t| (now - t) as f64 * 1e-6)
-    }
-}
-
 /// The controller node: configuration, CBF-QP, inputs, and the messages it publishes.
 pub struct ControllerNode {
     cfg: CellConfig,
@@ -225,8 +165,8 @@ pub struct ControllerNode {
     solver_code: i8,
     state: Option<(i64, i64, Vector6<f64>, Vector6<f64>)>,
     nonfinite_state: bool,
-    operator: BodyTracker,
-    objects: Vec<BodyTracker>,
+    /// The operator, then every configured object ([`CellConfig::tracked_bodies`]).
+    bodies: Vec<BodyTracker>,
     obstacles: Vec<Obstacle>,
     task: ControlTask,
     rejection: Option<TaskRejection>,
@@ -266,23 +206,23 @@ impl std::fmt::Debug for ControllerNode {
 }
 
 impl ControllerNode {
-    /// A node for this configuration and robot, holding position until a task arrives.
-    pub fn new(cfg: CellConfig, model: RobotModel, solver: Box<dyn QpSolver + Send>) -> Result<Self, crate::Error> {
+    /// A node for this configuration and robot with the chosen solver (sized by
+    /// [`solver_for`]), holding position until a task arrives.
+    pub fn new(cfg: CellConfig, model: RobotModel, solver: SolverChoice) -> Result<Self, crate::Error> {
         cfg.validate()?;
-        let ctl = CbfController::new(model, cfg.cbf_params(), cfg.obstacles.len() + 1)?;
-        let solver_code = if solver.name() == "clarabel" {
-            hrc::ControlStatus::SOLVER_CLARABEL
-        } else {
-            hrc::ControlStatus::SOLVER_ACTIVE_SET
+        let ctl = cbf_controller(&cfg, model)?;
+        let solver_code = match solver {
+            SolverChoice::Clarabel => hrc::ControlStatus::SOLVER_CLARABEL,
+            SolverChoice::ActiveSet => hrc::ControlStatus::SOLVER_ACTIVE_SET,
         };
+        let solver = solver_for(solver, &ctl);
         let ncaps = ctl.model().capsules.len();
         // Up to three rows per capsule and obstacle (closest point and both axis ends).
         let rows = 1 + 6 + ncaps * (3 * (cfg.obstacles.len() + 1) + cfg.workspace.planes.len());
         let status =
             hrc::ControlStatus { solver: solver_code, constraints: Vec::with_capacity(rows + 6), ..Default::default() };
         Ok(ControllerNode {
-            operator: BodyTracker::new(&cfg.operator.body),
-            objects: cfg.obstacles.iter().map(|o| BodyTracker::new(&o.body)).collect(),
+            bodies: cfg.tracked_bodies().map(BodyTracker::new).collect(),
             obstacles: Vec::with_capacity(cfg.obstacles.len() + 1),
             task: ControlTask {
                 task_id: 0,
@@ -347,12 +287,25 @@ impl ControllerNode {
     /// Takes a mocap frame; bodies are matched by name.
     pub fn on_mocap(&mut self, msg: &hrc::MocapFrame, now_utime: i64) {
         for b in &msg.bodies {
-            if b.name == self.operator.name {
-                self.operator.update(now_utime, b);
-            } else if let Some(t) = self.objects.iter_mut().find(|t| t.name == b.name) {
-                t.update(now_utime, b);
+            if let Some(t) = self.bodies.iter_mut().find(|t| t.name == b.name) {
+                t.update(now_utime, &body_sample(b));
             }
         }
+    }
+
+    /// Whether the newest state is older than the watchdog allows at `now_utime` (or
+    /// none came yet).
+    pub fn state_stale(&self, now_utime: i64) -> bool {
+        let period_us = (self.cfg.cbf.dt_s * 1e6) as i64;
+        self.state
+            .is_none_or(|(_, t, _, _)| now_utime - t > i64::from(self.cfg.watchdog.state_timeout_periods) * period_us)
+    }
+
+    /// The watchdog, for a period without a new state: zero velocity (flagged stale) when
+    /// the newest state is too old, otherwise nothing (the last command stays in force
+    /// until it expires). The QP never runs on an old state.
+    pub fn watchdog(&mut self, now_utime: i64) -> Option<(&hrc::JointVelocityCommand, &hrc::ControlStatus)> {
+        if self.state_stale(now_utime) { Some(self.tick(now_utime)) } else { None }
     }
 
     /// Takes a task; on rejection the previous task stays in force and the reason is
@@ -375,7 +328,6 @@ impl ControllerNode {
 
     /// One control period: computes the command and the status for time `now_utime`.
     pub fn tick(&mut self, now_utime: i64) -> (&hrc::JointVelocityCommand, &hrc::ControlStatus) {
-        let period_us = (self.cfg.cbf.dt_s * 1e6) as i64;
         let mut flags = 0;
         if let Some(r) = &self.rejection {
             flags |= hrc::ControlStatus::FLAG_TASK_REJECTED;
@@ -386,7 +338,7 @@ impl ControllerNode {
         } else if !self.status.message.is_empty() {
             self.status.message.clear();
         }
-        let Some((state_seq, state_utime, q, qd)) = self.state else {
+        let Some((state_seq, _, q, qd)) = self.state else {
             flags |= hrc::ControlStatus::FLAG_STATE_STALE;
             return self.finish(
                 now_utime,
@@ -397,7 +349,7 @@ impl ControllerNode {
                 hrc::JointVelocityCommand::REASON_WATCHDOG_ZERO,
             );
         };
-        if now_utime - state_utime > i64::from(self.cfg.watchdog.state_timeout_periods) * period_us {
+        if self.state_stale(now_utime) {
             flags |= hrc::ControlStatus::FLAG_STATE_STALE;
         }
         if self.nonfinite_state {
@@ -408,32 +360,18 @@ impl ControllerNode {
             flags |= hrc::ControlStatus::FLAG_BRIDGE_UNHEALTHY;
         }
         // Obstacles from mocap, with staleness.
-        self.obstacles.clear();
-        let op = &self.operator;
-        if op.age_s(now_utime) > self.cfg.operator.max_age_s {
-            flags |= hrc::ControlStatus::FLAG_MOCAP_STALE;
-        }
-        self.obstacles.push(Obstacle {
-            id: 0,
-            kind: ObstacleKind::Operator,
-            shape: hrc_cbf::Shape::Sphere { center: op.position, radius_m: self.cfg.operator.radius_m },
-            velocity_mps: op.velocity,
-            clearance_m: self.cfg.operator.separation_m,
-            relaxable: false,
-        });
-        for (k, (t, o)) in self.objects.iter().zip(&self.cfg.obstacles).enumerate() {
-            if t.age_s(now_utime) > o.max_age_s {
+        for (k, t) in self.bodies.iter().enumerate() {
+            if t.age_s(now_utime) > self.cfg.max_body_age_s(k) {
                 flags |= hrc::ControlStatus::FLAG_MOCAP_STALE;
             }
-            self.obstacles.push(Obstacle {
-                id: (k + 1) as i16,
-                kind: ObstacleKind::Object,
-                shape: o.shape.at(t.position, t.rotation()),
-                velocity_mps: t.velocity,
-                clearance_m: self.task.clearance_m[k],
-                relaxable: o.relaxable,
-            });
         }
+        let bodies = &self.bodies;
+        fill_obstacles(
+            &self.cfg,
+            &self.task.clearance_m,
+            |k| BodyPose { position: bodies[k].position, rotation: bodies[k].rotation(), velocity: bodies[k].velocity },
+            &mut self.obstacles,
+        );
         let stop = hrc::ControlStatus::FLAG_STATE_STALE
             | hrc::ControlStatus::FLAG_MOCAP_STALE
             | hrc::ControlStatus::FLAG_NONFINITE_INPUT

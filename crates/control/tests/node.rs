@@ -1,17 +1,17 @@
 //! The controller node with an explicit clock: watchdog, invalid input, task validation.
 
-use hrc_cbf::ActiveSetSolver;
-use hrc_control::{CellConfig, ControllerNode, ur10e_model};
+use hrc_config::{CellConfig, SolverChoice, ur10e_model};
+use hrc_control::ControllerNode;
 use hrc_msgs::hrc;
 
-const HOME: [f64; 6] = hrc_control::HOME_Q_RAD;
+const HOME: [f64; 6] = hrc_config::HOME_Q_RAD;
 const MS: i64 = 1000;
 
 fn node() -> ControllerNode {
     ControllerNode::new(
         CellConfig::default_cell().expect("valid"),
         ur10e_model().expect("urdf"),
-        Box::new(ActiveSetSolver::new(16, 128)),
+        SolverChoice::ActiveSet,
     )
     .expect("node")
 }

@@ -14,7 +14,7 @@
 use std::sync::Mutex;
 
 use hrc_cbf::{ActiveSetSolver, CbfController, Obstacle, ObstacleKind, Relaxation, Shape, TaskSpec};
-use hrc_control::{CellConfig, HOME_Q_RAD, ur10e_model};
+use hrc_config::{CellConfig, HOME_Q_RAD, ur10e_model};
 use nalgebra::{Point3, UnitQuaternion, Vector3, Vector6};
 use proptest::prelude::*;
 

@@ -185,6 +185,20 @@ pub struct ControlFeedback {
     pub stalled: bool,
     /// The controller refused the task, with its reason.
     pub rejected: Option<String>,
+    /// The motion ended without reaching its goal for a reason outside the task.
+    pub fault: Option<Fault>,
+}
+
+/// Why a motion in force ended without reaching its goal, beyond a stall or a refusal.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Fault {
+    /// The controller no longer executes the task (it restarted, or the robot did), and
+    /// holds: the motion goes on only when it is issued again, after a new check in
+    /// bidirectional mode. The sentence says what happened.
+    Interrupted(String),
+    /// The arm touched something and stopped (the simulated robot's contact, or a real
+    /// robot's protective stop): the task is not done. The sentence says what.
+    Contact(String),
 }
 
 /// A timer the machine asked for; it comes back as [`Event::Timeout`]. Timers carry the

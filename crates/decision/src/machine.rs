@@ -4,7 +4,7 @@ use std::collections::VecDeque;
 
 use crate::words;
 use crate::{
-    Action, Alternative, Command, ControlFeedback, Event, Job, Mode, Motion, Phase, PredictionOutcome, Settings,
+    Action, Alternative, Command, ControlFeedback, Event, Fault, Job, Mode, Motion, Phase, PredictionOutcome, Settings,
     SetupError, Stats, Summary, Timer, Utterance, UtteranceKind, View,
 };
 
@@ -747,6 +747,11 @@ impl Machine {
         if let Some(why) = c.rejected {
             return self.motion_refused(&words::refused(&why), out);
         }
+        match c.fault {
+            Some(Fault::Interrupted(why)) => return self.motion_interrupted(&why, out),
+            Some(Fault::Contact(why)) => return self.motion_contact(&why, out),
+            None => {}
+        }
         if c.reached {
             let goal = a.goal.clone();
             self.active = None;
@@ -781,6 +786,34 @@ impl Machine {
         if c.stalled {
             self.motion_failed(words::STALLED, out);
         }
+    }
+
+    /// The controller no longer executes the motion (it or the robot restarted): hold,
+    /// then the motion again — after a new check of the step in bidirectional mode (a
+    /// relaxation that was agreed needs a new yes), issued anew otherwise.
+    fn motion_interrupted(&mut self, reason: &str, out: &mut Vec<Action>) {
+        let Some(a) = self.active.take() else { return };
+        self.last_reason = reason.to_owned();
+        self.hold(out);
+        match (self.settings.mode, &a.goal) {
+            (Mode::Bidirectional, Goal::Step(c)) => {
+                let (c, m) = (*c, self.motion_for(*c));
+                self.say(out, None, words::interrupted(reason, &m.label));
+                self.start_check(c, m, None, false, out);
+            }
+            _ => self.execute(a.goal, a.motion, a.agreed, out),
+        }
+    }
+
+    /// The arm touched something: the motion failed, the task is not done, the robot
+    /// waits (in both modes: a contact is never silent).
+    fn motion_contact(&mut self, reason: &str, out: &mut Vec<Action>) {
+        let Some(a) = self.active.clone() else { return };
+        self.stats.failures += 1;
+        self.last_reason = reason.to_owned();
+        self.phase = Phase::Blocked;
+        self.hold(out);
+        self.say(out, None, words::contact(reason, &a.motion.label));
     }
 
     /// The controller refused the motion: checking it again would not help.

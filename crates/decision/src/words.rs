@@ -143,3 +143,11 @@ pub fn not_understood(text: &str) -> String {
         format!("I did not understand \"{}\". Say help to hear what I can do.", text.trim())
     }
 }
+
+pub fn interrupted(reason: &str, label: &str) -> String {
+    format!("{reason} I am holding, and I will check how to {label} again before I move.")
+}
+
+pub fn contact(reason: &str, label: &str) -> String {
+    format!("{reason} I stopped; {label} is not done. Say resume to try again, or skip to give it up.")
+}

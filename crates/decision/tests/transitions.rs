@@ -3,8 +3,8 @@
 //! sequences.
 
 use hrc_decision::{
-    Action, Alternative, Command, ControlFeedback, Event, Job, JobTask, Limit, Machine, Mode, Phase, PredictionOutcome,
-    Settings, Step, Timer, UtteranceKind,
+    Action, Alternative, Command, ControlFeedback, Event, Fault, Job, JobTask, Limit, Machine, Mode, Phase,
+    PredictionOutcome, Settings, Step, Timer, UtteranceKind,
 };
 use proptest::prelude::*;
 
@@ -90,7 +90,13 @@ impl Harness {
             })
         };
         let ctl = |task_id, reached, stalled, rejected: Option<&str>| {
-            Event::Control(ControlFeedback { task_id, reached, stalled, rejected: rejected.map(str::to_owned) })
+            Event::Control(ControlFeedback {
+                task_id,
+                reached,
+                stalled,
+                rejected: rejected.map(str::to_owned),
+                fault: None,
+            })
         };
         self.next_request += 1;
         let id = self.next_request;
@@ -125,6 +131,20 @@ impl Harness {
             EventKind::CtlStalled => ctl(self.move_id, false, true, None),
             EventKind::CtlRejected => ctl(self.move_id, false, false, Some("the goal is outside the workspace")),
             EventKind::CtlStale => ctl(self.move_id - 500, true, false, None),
+            EventKind::CtlInterrupted => Event::Control(ControlFeedback {
+                task_id: self.move_id,
+                reached: false,
+                stalled: false,
+                rejected: None,
+                fault: Some(Fault::Interrupted("The controller restarted.".into())),
+            }),
+            EventKind::CtlContact => Event::Control(ControlFeedback {
+                task_id: self.move_id,
+                reached: false,
+                stalled: false,
+                rejected: None,
+                fault: Some(Fault::Contact("The arm touched the turtlebot.".into())),
+            }),
             EventKind::TCheck => Event::Timeout(Timer::Check(self.check_id)),
             EventKind::TProposal => Event::Timeout(Timer::Proposal(self.proposal_id)),
             EventKind::TMotion => Event::Timeout(Timer::Motion(self.move_id)),
@@ -133,8 +153,13 @@ impl Harness {
     }
 
     fn reached(&mut self) -> Vec<Action> {
-        let e =
-            Event::Control(ControlFeedback { task_id: self.move_id, reached: true, stalled: false, rejected: None });
+        let e = Event::Control(ControlFeedback {
+            task_id: self.move_id,
+            reached: true,
+            stalled: false,
+            rejected: None,
+            fault: None,
+        });
         self.feed(e)
     }
 
@@ -243,6 +268,8 @@ enum EventKind {
     CtlStalled,
     CtlRejected,
     CtlStale,
+    CtlInterrupted,
+    CtlContact,
     TCheck,
     TProposal,
     TMotion,
@@ -251,7 +278,7 @@ enum EventKind {
 
 use EventKind as K;
 
-const EVENTS: [EventKind; 33] = [
+const EVENTS: [EventKind; 35] = [
     K::StartJob,
     K::DoTask0,
     K::DoTask99,
@@ -281,6 +308,8 @@ const EVENTS: [EventKind; 33] = [
     K::CtlStalled,
     K::CtlRejected,
     K::CtlStale,
+    K::CtlInterrupted,
+    K::CtlContact,
     K::TCheck,
     K::TProposal,
     K::TMotion,
@@ -293,34 +322,34 @@ use Phase::{
 };
 
 /// Expected next phase for each event of `EVENTS`, per phase (bidirectional).
-fn expected_bidirectional(p: Phase) -> [Phase; 33] {
+fn expected_bidirectional(p: Phase) -> [Phase; 35] {
     //   Start Do0 Do99 Cont Home Slow Fast S50 S700 Stop Paus Resu Skip Rep Stat Why Yes No Canc Help NU
-    //   POk PAlt PNone PStale CReach CStall CRej CStale TChk TProp TMot TStale
+    //   POk PAlt PNone PStale CReach CStall CRej CStale CInt CCont TChk TProp TMot TStale
     match p {
-        S => [H, S, S, S, H, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S],
-        H => [H, H, H, H, H, H, H, H, H, T, P, H, H, H, H, H, H, H, T, H, H, H, H, H, H, I, B, B, H, H, H, B, H],
-        I => [I, C, I, C, H, I, I, I, I, T, I, C, I, I, I, I, I, I, T, I, I, I, I, I, I, I, I, I, I, I, I, I, I],
-        C => [C, C, C, C, C, C, C, C, C, T, P, C, C, C, C, C, C, C, I, C, C, X, R, I, C, C, C, C, C, I, C, C, C],
-        R => [R, R, R, R, R, R, R, R, R, T, P, R, C, R, R, R, X, I, I, R, R, R, R, R, R, R, R, R, R, R, I, R, R],
-        X => [X, X, X, X, X, X, X, X, X, T, P, X, X, X, X, X, X, X, T, X, X, X, X, X, X, C, C, I, X, X, X, C, X],
-        P => [P, P, P, X, P, P, P, P, P, T, P, X, C, P, P, P, P, P, T, P, P, P, P, P, P, P, P, P, P, P, P, P, P],
-        T => [T, C, T, C, H, T, T, T, T, T, T, C, C, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T],
-        B => [B, C, B, H, H, B, B, B, B, T, B, H, B, B, B, B, B, B, T, B, B, B, B, B, B, B, B, B, B, B, B, B, B],
-        J => [H, C, J, J, H, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J],
+        S => [H, S, S, S, H, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S],
+        H => [H, H, H, H, H, H, H, H, H, T, P, H, H, H, H, H, H, H, T, H, H, H, H, H, H, I, B, B, H, H, B, H, H, B, H],
+        I => [I, C, I, C, H, I, I, I, I, T, I, C, I, I, I, I, I, I, T, I, I, I, I, I, I, I, I, I, I, I, I, I, I, I, I],
+        C => [C, C, C, C, C, C, C, C, C, T, P, C, C, C, C, C, C, C, I, C, C, X, R, I, C, C, C, C, C, C, C, I, C, C, C],
+        R => [R, R, R, R, R, R, R, R, R, T, P, R, C, R, R, R, X, I, I, R, R, R, R, R, R, R, R, R, R, R, R, R, I, R, R],
+        X => [X, X, X, X, X, X, X, X, X, T, P, X, X, X, X, X, X, X, T, X, X, X, X, X, X, C, C, I, X, C, B, X, X, C, X],
+        P => [P, P, P, X, P, P, P, P, P, T, P, X, C, P, P, P, P, P, T, P, P, P, P, P, P, P, P, P, P, P, P, P, P, P, P],
+        T => [T, C, T, C, H, T, T, T, T, T, T, C, C, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T],
+        B => [B, C, B, H, H, B, B, B, B, T, B, H, B, B, B, B, B, B, T, B, B, B, B, B, B, B, B, B, B, B, B, B, B, B, B],
+        J => [H, C, J, J, H, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J],
     }
 }
 
 /// The same for one-way mode (Check and Propose are never entered).
-fn expected_one_way(p: Phase) -> Option<[Phase; 33]> {
+fn expected_one_way(p: Phase) -> Option<[Phase; 35]> {
     Some(match p {
-        S => [H, S, S, S, H, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S],
-        H => [H, H, H, H, H, H, H, H, H, T, P, H, H, H, H, H, H, H, T, H, H, H, H, H, H, I, B, B, H, H, H, B, H],
-        I => [I, X, I, X, H, I, I, I, I, T, I, X, I, I, I, I, I, I, T, I, I, I, I, I, I, I, I, I, I, I, I, I, I],
-        X => [X, X, X, X, X, X, X, X, X, T, P, X, X, X, X, X, X, X, T, X, X, X, X, X, X, X, B, B, X, X, X, B, X],
-        P => [P, P, P, X, P, P, P, P, P, T, P, X, X, P, P, P, P, P, T, P, P, P, P, P, P, P, P, P, P, P, P, P, P],
-        T => [T, X, T, X, H, T, T, T, T, T, T, X, X, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T],
-        B => [B, X, B, X, H, B, B, B, B, T, B, X, X, B, B, B, B, B, T, B, B, B, B, B, B, B, B, B, B, B, B, B, B],
-        J => [H, X, J, J, H, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J],
+        S => [H, S, S, S, H, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S, S],
+        H => [H, H, H, H, H, H, H, H, H, T, P, H, H, H, H, H, H, H, T, H, H, H, H, H, H, I, B, B, H, H, B, H, H, B, H],
+        I => [I, X, I, X, H, I, I, I, I, T, I, X, I, I, I, I, I, I, T, I, I, I, I, I, I, I, I, I, I, I, I, I, I, I, I],
+        X => [X, X, X, X, X, X, X, X, X, T, P, X, X, X, X, X, X, X, T, X, X, X, X, X, X, X, B, B, X, X, B, X, X, B, X],
+        P => [P, P, P, X, P, P, P, P, P, T, P, X, X, P, P, P, P, P, T, P, P, P, P, P, P, P, P, P, P, P, P, P, P, P, P],
+        T => [T, X, T, X, H, T, T, T, T, T, T, X, X, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T, T],
+        B => [B, X, B, X, H, B, B, B, B, T, B, X, X, B, B, B, B, B, T, B, B, B, B, B, B, B, B, B, B, B, B, B, B, B, B],
+        J => [H, X, J, J, H, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J, J],
         C | R => return None,
     })
 }
@@ -352,7 +381,8 @@ fn check_invariants(mode: Mode, from: Phase, k: EventKind, h: &mut Harness, even
             !out.iter().any(|a| matches!(a, Action::Say(u) if u.kind == UtteranceKind::Proposal)),
             "one-way mode proposed: {ctx}"
         );
-        if to == Phase::Blocked && from != Phase::Blocked {
+        // A contact is a safety event and is said in both modes.
+        if to == Phase::Blocked && from != Phase::Blocked && k != K::CtlContact {
             assert!(
                 !out.iter().any(|a| matches!(a, Action::Say(u) if u.kind == UtteranceKind::Announcement)),
                 "one-way mode explained a failure: {ctx}"
@@ -751,5 +781,46 @@ proptest! {
         for id in requests {
             prop_assert_eq!(replies.get(&id).copied().unwrap_or(0), 1, "request {} answered {:?} times", id, replies.get(&id));
         }
+    }
+}
+
+#[test]
+fn an_interrupted_motion_holds_at_once_and_moves_again_only_after_a_new_check() {
+    let mut h = Harness::into_phase(Mode::Bidirectional, Phase::Execute);
+    let before = h.move_id;
+    let e = h.event(K::CtlInterrupted);
+    let out = h.feed(e);
+    assert_eq!(h.m.phase(), Phase::Check);
+    assert!(matches!(out.first(), Some(Action::Hold { .. })), "holds first: {out:?}");
+    assert!(!out.iter().any(|a| matches!(a, Action::Move { .. })), "no move before the check: {out:?}");
+    assert!(out.iter().any(|a| matches!(a, Action::Check { .. })), "checks again: {out:?}");
+    assert!(out.iter().any(|a| matches!(a, Action::Say(u) if u.text.contains("restarted"))), "says why: {out:?}");
+    let out = h.predicted_ok();
+    assert!(out.iter().any(|a| matches!(a, Action::Move { task_id, .. } if *task_id != before)), "a new task: {out:?}");
+    // One-way: the same motion is issued again under a new task id.
+    let mut h = Harness::into_phase(Mode::OneWay, Phase::Execute);
+    let before = h.move_id;
+    let e = h.event(K::CtlInterrupted);
+    let out = h.feed(e);
+    assert_eq!(h.m.phase(), Phase::Execute);
+    assert!(out.iter().any(|a| matches!(a, Action::Move { task_id, .. } if *task_id != before)), "{out:?}");
+}
+
+#[test]
+fn a_contact_blocks_says_so_in_both_modes_and_the_task_is_not_done() {
+    for mode in [Mode::Bidirectional, Mode::OneWay] {
+        let mut h = Harness::into_phase(mode, Phase::Execute);
+        let failures = h.m.stats().failures;
+        let e = h.event(K::CtlContact);
+        let out = h.feed(e);
+        assert_eq!(h.m.phase(), Phase::Blocked, "{mode:?}");
+        assert!(out.iter().any(|a| matches!(a, Action::Hold { .. })), "{mode:?}: holds");
+        assert!(
+            out.iter()
+                .any(|a| matches!(a, Action::Say(u) if u.text.contains("touched") && u.text.contains("not done"))),
+            "{mode:?}: {out:?}"
+        );
+        assert_eq!(h.m.stats().failures, failures + 1);
+        assert!(h.m.done().iter().all(|d| !d), "{mode:?}: nothing done");
     }
 }

@@ -55,6 +55,8 @@ pub mod channels {
     pub const DECISION_STATE: &str = "HRC_DECISION_STATE";
     /// [`crate::hrc::BridgeStatus`], 2 Hz per bridge.
     pub const BRIDGE_STATUS: &str = "HRC_BRIDGE_STATUS";
+    /// [`crate::hrc::NodeStatus`], 2 Hz per node.
+    pub const NODE_STATUS: &str = "HRC_NODE_STATUS";
 
     /// Every channel with the LCM type it carries.
     pub const ALL: &[(&str, &str)] = &[
@@ -69,6 +71,7 @@ pub mod channels {
         (ROBOT_UTTERANCE, "hrc.robot_utterance_t"),
         (DECISION_STATE, "hrc.decision_state_t"),
         (BRIDGE_STATUS, "hrc.bridge_status_t"),
+        (NODE_STATUS, "hrc.node_status_t"),
     ];
 }
 
@@ -147,4 +150,5 @@ any_message! {
     RobotUtterance(RobotUtterance) = ROBOT_UTTERANCE,
     DecisionState(DecisionState) = DECISION_STATE,
     BridgeStatus(BridgeStatus) = BRIDGE_STATUS,
+    NodeStatus(NodeStatus) = NODE_STATUS,
 }

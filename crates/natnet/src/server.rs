@@ -24,6 +24,13 @@ use crate::{DEFAULT_DATA_PORT, DEFAULT_MULTICAST_GROUP};
 pub enum ServerTransport {
     /// To each connected client's command socket, from the server's command socket.
     Unicast,
+    /// To each connected client's command socket, from a data socket bound to
+    /// `data_port` on the command socket's address (Motive's stream leaves from its data
+    /// port); SERVERINFO announces that port and unicast.
+    UnicastFromDataPort {
+        /// Port the stream leaves from.
+        data_port: u16,
+    },
     /// To `group:data_port`, from a data socket bound on the command socket's address.
     Multicast {
         /// Multicast group.
@@ -166,6 +173,9 @@ impl TestServer {
         let command = UdpSocket::bind(config.bind).map_err(io_error("bind the command socket"))?;
         let data = match config.transport {
             ServerTransport::Unicast => None,
+            ServerTransport::UnicastFromDataPort { data_port } => {
+                Some(UdpSocket::bind((*config.bind.ip(), data_port)).map_err(io_error("bind the data socket"))?)
+            }
             ServerTransport::Multicast { .. } => {
                 let data = UdpSocket::bind((*config.bind.ip(), 0)).map_err(io_error("bind the data socket"))?;
                 data.set_multicast_loop_v4(true).map_err(io_error("enable multicast loopback"))?;
@@ -193,6 +203,7 @@ impl TestServer {
     pub fn server_info(&self) -> ServerInfo {
         let (multicast, multicast_group, data_port) = match self.config.transport {
             ServerTransport::Unicast => (false, DEFAULT_MULTICAST_GROUP, DEFAULT_DATA_PORT),
+            ServerTransport::UnicastFromDataPort { data_port } => (false, DEFAULT_MULTICAST_GROUP, data_port),
             ServerTransport::Multicast { group, data_port } => (true, group, data_port),
         };
         ServerInfo {
@@ -332,6 +343,12 @@ impl TestServer {
                 data.send_to(packet, (*group, *data_port)).map_err(io_error("send to the multicast group"))?;
                 Ok(1)
             }
+            (ServerTransport::UnicastFromDataPort { .. }, Some(data)) => {
+                for client in &self.clients {
+                    data.send_to(packet, client).map_err(io_error("send to a client"))?;
+                }
+                Ok(self.clients.len())
+            }
             _ => {
                 for client in &self.clients {
                     self.command.send_to(packet, client).map_err(io_error("send to a client"))?;
@@ -357,7 +374,8 @@ impl TestServer {
             let now = Instant::now();
             if now >= next_send {
                 next_send = crate::client::after(now, period);
-                let has_destination = self.data.is_some() || !self.clients.is_empty();
+                let multicast = matches!(self.config.transport, ServerTransport::Multicast { .. });
+                let has_destination = multicast || !self.clients.is_empty();
                 if has_destination && let Some(frame) = next_frame(index) {
                     self.send_frame(&frame)?;
                     index += 1;

@@ -6,14 +6,14 @@
 //!   model mismatch) that offline runs use instead of the real UR10e;
 //! - [`predictor`]: the prediction module (rollouts of the live CBF-QP, contacts,
 //!   verified relaxed alternatives), [`scenario`] its input files;
-//! - [`twin_node`]: the twin kept in sync from the bus, answering prediction requests;
-//! - [`sim_node`]: the simulated robot on the bus.
+//! - [`twin_node`]: the twin kept in sync from the bus, answering prediction requests.
+//!
+//! The simulated robot's node (`hrc-sim`) and the job scenarios (`hrc-cell`) build on
+//! this crate; they are not part of it.
 
-pub mod job;
 pub mod plant;
 pub mod predictor;
 pub mod scenario;
-pub mod sim_node;
 pub mod twin_node;
 
 use std::path::Path;
@@ -49,9 +49,9 @@ pub enum TwinError {
         value: f64,
     },
     /// The bus failed.
-    Bus(String),
+    Bus(hrc_bus::BusError),
     /// The CBF controller could not be built.
-    Cbf(String),
+    Cbf(hrc_cbf::controller::BuildError),
     /// MuJoCo rejected a model.
     Model {
         /// The file, or `<string>`.
@@ -76,7 +76,15 @@ impl std::fmt::Display for TwinError {
     }
 }
 
-impl std::error::Error for TwinError {}
+impl std::error::Error for TwinError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            TwinError::Bus(e) => Some(e),
+            TwinError::Cbf(e) => Some(e),
+            _ => None,
+        }
+    }
+}
 
 /// The version of the MuJoCo library loaded at run time.
 pub fn loaded_mujoco_version() -> String {

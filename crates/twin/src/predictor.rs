@@ -27,10 +27,8 @@ use std::time::Instant;
 use mujoco_rs::prelude::*;
 use nalgebra::{Point3, Quaternion, UnitQuaternion, Vector3, Vector6};
 
-use hrc_cbf::{
-    ActiveSetSolver, CbfController, ClarabelSolver, Obstacle, ObstacleKind, QpSolver, Relaxation, RowKind, TaskSpec,
-};
-use hrc_control::CellConfig;
+use hrc_cbf::{CbfController, Obstacle, QpSolver, Relaxation, RowKind, TaskSpec};
+use hrc_config::{BodyPose, CellConfig, SolverChoice, cbf_controller, fill_obstacles, solver_for};
 use hrc_kinematics::RobotModel;
 
 use crate::TwinError;
@@ -58,15 +56,6 @@ pub struct Snapshot {
     pub qd_radps: [f64; 6],
     /// Every tracked body the configuration names (operator and objects).
     pub bodies: Vec<BodyState>,
-}
-
-/// Which QP solver the rollouts use.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SolverKind {
-    /// The dense active-set solver.
-    ActiveSet,
-    /// Clarabel.
-    Clarabel,
 }
 
 /// What to predict.
@@ -228,7 +217,7 @@ pub struct Predictor {
     cfg: CellConfig,
     template: CbfController,
     threads: usize,
-    solver: SolverKind,
+    solver: SolverChoice,
     /// Stop a rollout when the error shrank by less than this over `stall_window_s`.
     stall_window_s: f64,
 }
@@ -247,7 +236,7 @@ impl Predictor {
         cfg: CellConfig,
         robot: RobotModel,
         threads: usize,
-        solver: SolverKind,
+        solver: SolverChoice,
     ) -> Result<Self, TwinError> {
         crate::check_mujoco()?;
         let model = MjModel::from_xml(scene)
@@ -261,13 +250,12 @@ impl Predictor {
             .map(|g| model.id_to_name(MjtObjBase::mjOBJ_GEOM, g).map_or_else(|| format!("geom{g}"), str::to_owned))
             .collect();
         // Every configured body must be a mocap body of the scene.
-        for name in std::iter::once(&cfg.operator.body).chain(cfg.obstacles.iter().map(|o| &o.body)) {
+        for name in cfg.tracked_bodies() {
             if index.mocap_id(name).is_none() {
-                return Err(TwinError::MissingName { kind: "mocap body".into(), name: name.clone() });
+                return Err(TwinError::MissingName { kind: "mocap body".into(), name: name.to_owned() });
             }
         }
-        let template = CbfController::new(robot, cfg.cbf_params(), cfg.obstacles.len() + 1)
-            .map_err(|e| TwinError::Cbf(e.to_string()))?;
+        let template = cbf_controller(&cfg, robot).map_err(TwinError::Cbf)?;
         Ok(Predictor {
             twin: TwinModel { model, index, geom_is_arm, geom_names, substeps },
             cfg,
@@ -309,9 +297,9 @@ impl Predictor {
                 return Err(PredictError::UnknownBody(b.name.clone()));
             }
         }
-        for name in std::iter::once(&self.cfg.operator.body).chain(self.cfg.obstacles.iter().map(|o| &o.body)) {
-            if !snap.bodies.iter().any(|b| &b.name == name) {
-                return Err(PredictError::MissingBody(name.clone()));
+        for name in self.cfg.tracked_bodies() {
+            if !snap.bodies.iter().any(|b| b.name == name) {
+                return Err(PredictError::MissingBody(name.to_owned()));
             }
         }
         if !finite(&spec.goal_m) {
@@ -681,20 +669,16 @@ struct Candidate {
 struct Worker<'m> {
     data: MjData<&'m MjModel>,
     ctl: CbfController,
-    solver: Box<dyn QpSolver>,
+    solver: Box<dyn QpSolver + Send>,
     obstacles: Vec<Obstacle>,
 }
 
 impl<'m> Worker<'m> {
     fn new(p: &'m Predictor) -> Self {
-        let solver: Box<dyn QpSolver> = match p.solver {
-            SolverKind::ActiveSet => Box::new(ActiveSetSolver::new(32, 256)),
-            SolverKind::Clarabel => Box::new(ClarabelSolver::new()),
-        };
         Worker {
             data: MjData::new(&p.twin.model),
             ctl: p.template.clone(),
-            solver,
+            solver: solver_for(p.solver, &p.template),
             obstacles: Vec::with_capacity(p.cfg.obstacles.len() + 1),
         }
     }
@@ -735,41 +719,30 @@ impl<'m> Worker<'m> {
         let steps = (spec.horizon_s / dt).round() as usize;
         let window = (p.stall_window_s / dt).round() as usize;
         let mut window_start_error = f64::INFINITY;
-        let tracked: Vec<(&BodyState, usize)> = std::iter::once(&cfg.operator.body)
-            .chain(cfg.obstacles.iter().map(|o| &o.body))
-            .filter_map(|n| body(n).and_then(|b| mocap_of(n).map(|m| (b, m))))
-            .collect();
+        // `validate` made sure that every configured body is in the snapshot and in the
+        // scene, so this keeps the configuration's order (the index `fill_obstacles` uses).
+        let tracked: Vec<(&BodyState, usize)> =
+            cfg.tracked_bodies().filter_map(|n| body(n).and_then(|b| mocap_of(n).map(|m| (b, m)))).collect();
         for k in 0..steps {
             let t = k as f64 * dt;
             // Obstacles extrapolated along their tracked velocities.
-            self.obstacles.clear();
-            for (i, (b, m)) in tracked.iter().enumerate() {
-                let pos = Point3::from(b.position_m) + Vector3::from(b.velocity_mps) * t;
-                self.data.mocap_pos_mut()[*m] = pos.into();
-                let q = b.quaternion_wxyz;
-                let rot = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
-                let vel = Vector3::from(b.velocity_mps);
-                if i == 0 {
-                    self.obstacles.push(Obstacle {
-                        id: 0,
-                        kind: ObstacleKind::Operator,
-                        shape: hrc_cbf::Shape::Sphere { center: pos, radius_m: cfg.operator.radius_m },
-                        velocity_mps: vel,
-                        clearance_m: cfg.operator.separation_m,
-                        relaxable: false,
-                    });
-                } else {
-                    let o = &cfg.obstacles[i - 1];
-                    self.obstacles.push(Obstacle {
-                        id: i as i16,
-                        kind: ObstacleKind::Object,
-                        shape: o.shape.at(pos, rot),
-                        velocity_mps: vel,
-                        clearance_m: c.clearance_m[i - 1],
-                        relaxable: o.relaxable,
-                    });
-                }
-            }
+            let data = &mut self.data;
+            fill_obstacles(
+                cfg,
+                &c.clearance_m,
+                |i| {
+                    let (b, m) = tracked[i];
+                    let pos = Point3::from(b.position_m) + Vector3::from(b.velocity_mps) * t;
+                    data.mocap_pos_mut()[m] = pos.into();
+                    let q = b.quaternion_wxyz;
+                    BodyPose {
+                        position: pos,
+                        rotation: UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3])),
+                        velocity: Vector3::from(b.velocity_mps),
+                    }
+                },
+                &mut self.obstacles,
+            );
             let q = Vector6::from_fn(|i, _| self.data.qpos()[twin.index.qpos_adr[i]]);
             for v in q.iter() {
                 r.trajectory_hash = (r.trajectory_hash ^ v.to_bits()).wrapping_mul(0x0100_0000_01b3);

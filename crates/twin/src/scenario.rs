@@ -37,7 +37,7 @@ pub struct Scenario {
     pub description: String,
     /// Overrides `cbf.object_capsules` of the cell configuration (`"all"` or `"tool"`).
     #[serde(default)]
-    pub object_capsules: Option<hrc_control::config::GuardSection>,
+    pub object_capsules: Option<hrc_config::config::GuardSection>,
     /// Start state.
     #[serde(default)]
     pub start: Option<StartSection>,
@@ -130,7 +130,7 @@ impl std::error::Error for ScenarioError {}
 
 impl Scenario {
     /// The cell configuration with this scenario's overrides applied.
-    pub fn apply_overrides(&self, cfg: &mut hrc_control::CellConfig) {
+    pub fn apply_overrides(&self, cfg: &mut hrc_config::CellConfig) {
         if let Some(g) = self.object_capsules {
             cfg.cbf.object_capsules = g;
         }

@@ -7,12 +7,13 @@
 //! the synchronised state itself is never stepped. A request while the state is stale is
 //! answered "infeasible: stale twin", never predicted from old data.
 
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use hrc_bus::{Lcm, now_utime};
-use hrc_control::{BodyTracker, CellConfig, task_from_msg};
+use hrc_bus::now_utime;
+use hrc_config::{BodyTracker, CellConfig, Clock};
+use hrc_control::{body_sample, task_from_msg};
 use hrc_msgs::{channels, hrc};
+use hrc_node::{Direction, NodeContext};
 
 use crate::TwinError;
 use crate::predictor::{BodyState, PredictError, Prediction, PredictionSpec, Predictor, Reason, Snapshot};
@@ -31,14 +32,12 @@ pub struct TwinSync {
 impl TwinSync {
     /// Tracks the operator and every configured object of `cfg`.
     pub fn new(cfg: &CellConfig) -> Self {
-        let names: Vec<String> =
-            std::iter::once(cfg.operator.body.clone()).chain(cfg.obstacles.iter().map(|o| o.body.clone())).collect();
-        let ages = std::iter::once(cfg.operator.max_age_s).chain(cfg.obstacles.iter().map(|o| o.max_age_s)).collect();
+        let ages = (0..cfg.tracked_bodies().count()).map(|k| cfg.max_body_age_s(k)).collect();
         TwinSync {
             state_utime: None,
             q_rad: [0.0; 6],
             qd_radps: [0.0; 6],
-            bodies: names.iter().map(|n| BodyTracker::new(n)).collect(),
+            bodies: cfg.tracked_bodies().map(BodyTracker::new).collect(),
             max_state_age_s: f64::from(cfg.watchdog.state_timeout_periods) * cfg.cbf.dt_s * 10.0,
             max_body_age_s: ages,
         }
@@ -59,7 +58,7 @@ impl TwinSync {
     pub fn on_mocap(&mut self, f: &hrc::MocapFrame, now_utime: i64) {
         for b in &f.bodies {
             if let Some(t) = self.bodies.iter_mut().find(|t| t.name == b.name) {
-                t.update(now_utime, b);
+                t.update(now_utime, &body_sample(b));
             }
         }
     }
@@ -182,6 +181,8 @@ pub fn result_msg(request_id: i64, p: &Prediction, cfg: &CellConfig) -> hrc::Pre
         num_alternatives: alternatives.len() as i8,
         alternatives,
         wall_time_ms: p.wall_time_ms,
+        // Stamped when published.
+        auth: hrc::Auth::default(),
     }
 }
 
@@ -259,36 +260,39 @@ pub struct TwinStats {
     pub refused: u64,
 }
 
-/// Runs the twin node on `lcm` until `stop`, on the wall clock.
-pub fn run_twin(lcm: &Lcm, predictor: &Predictor, stop: &AtomicBool) -> Result<TwinStats, TwinError> {
-    run_twin_clocked(lcm, predictor, stop, hrc_control::Clock::Wall)
-}
-
-/// [`run_twin`] with the clock chosen (`State`: the newest UR10e state's `utime`).
-pub fn run_twin_clocked(
-    lcm: &Lcm,
-    predictor: &Predictor,
-    stop: &AtomicBool,
-    clock: hrc_control::Clock,
-) -> Result<TwinStats, TwinError> {
-    let bus = |e: hrc_bus::BusError| TwinError::Bus(e.to_string());
+/// Runs the twin node until the context's shutdown. With [`Clock::State`] the twin's
+/// time is the newest UR10e state's (a plant on simulated time) and every state and
+/// frame is taken in order.
+pub fn run_twin(ctx: &NodeContext, predictor: &Predictor, clock: Clock) -> Result<TwinStats, TwinError> {
+    let lcm = &ctx.lcm;
+    let bus = TwinError::Bus;
     // On simulated time the plant may run far ahead of this loop's wake-ups; nothing may
     // be dropped, or the tracked velocities would depend on thread timing.
-    let depth = if clock == hrc_control::Clock::State { 1 << 16 } else { 64 };
-    let states = lcm.subscribe::<hrc::Ur10eState>(channels::UR10E_STATE, depth).map_err(bus)?;
-    let mocap = lcm.subscribe::<hrc::MocapFrame>(channels::MOCAP, depth).map_err(bus)?;
+    let depth = if clock == Clock::State { 1 << 16 } else { 64 };
+    let states = lcm.subscribe_guarded::<hrc::Ur10eState>(channels::UR10E_STATE, depth, ctx.guard()).map_err(bus)?;
+    let mocap = lcm.subscribe_guarded::<hrc::MocapFrame>(channels::MOCAP, depth, ctx.guard()).map_err(bus)?;
     let requests = lcm.subscribe::<hrc::PredictionRequest>(channels::PREDICTION_REQUEST, 64).map_err(bus)?;
+    let h = &ctx.health;
+    let (in_state, in_mocap, in_req, out_result) = (
+        h.stream(channels::UR10E_STATE, Direction::In),
+        h.stream(channels::MOCAP, Direction::In),
+        h.stream(channels::PREDICTION_REQUEST, Direction::In),
+        h.stream(channels::PREDICTION_RESULT, Direction::Out),
+    );
+    let refused = h.counter("checks_refused");
     let mut sync = TwinSync::new(predictor.config());
     let mut stats = TwinStats::default();
     let mut last_state_utime = 0i64;
     // Reused between wake-ups.
     let mut pending_states: Vec<hrc::Ur10eState> = Vec::new();
     let mut pending_mocap: Vec<hrc::MocapFrame> = Vec::new();
-    while !stop.load(Ordering::Relaxed) {
+    h.ready();
+    while !ctx.shutdown.is_set() {
         let req = requests.recv_timeout(Duration::from_millis(20)).map_err(bus)?;
         // Both queues in bus order by time stamp, so that simulated time advances as the
         // messages were published.
         let mut now = now_utime();
+        h.beat(now);
         pending_states.clear();
         while let Some(s) = states.try_recv() {
             if let Ok(s) = s {
@@ -301,19 +305,28 @@ pub fn run_twin_clocked(
                 pending_mocap.push(m.msg);
             }
         }
-        if clock == hrc_control::Clock::State {
+        h.count_n(in_state, pending_states.len() as u64);
+        h.count_n(in_mocap, pending_mocap.len() as u64);
+        if clock == Clock::State {
             if let Some(s) = pending_states.last() {
                 last_state_utime = s.utime;
             }
             now = last_state_utime;
         }
         for s in &pending_states {
-            sync.on_state(s, if clock == hrc_control::Clock::State { s.utime } else { now });
+            sync.on_state(s, if clock == Clock::State { s.utime } else { now });
         }
         for m in &pending_mocap {
-            sync.on_mocap(m, if clock == hrc_control::Clock::State { m.utime } else { now });
+            sync.on_mocap(m, if clock == Clock::State { m.utime } else { now });
+        }
+        if clock == Clock::Wall {
+            match sync.staleness(now) {
+                Some(_) => h.degraded("its view of the cell is stale; checks are refused"),
+                None => h.recovered(),
+            }
         }
         if let Some(Ok(r)) = req {
+            h.count(in_req);
             let result = answer(predictor, &sync, &r.msg, now);
             stats.requests += 1;
             if matches!(
@@ -321,8 +334,10 @@ pub fn run_twin_clocked(
                 hrc::PredictionResult::REASON_STALE_TWIN | hrc::PredictionResult::REASON_INVALID_REQUEST
             ) {
                 stats.refused += 1;
+                h.add(refused, 1);
             }
-            lcm.publish(channels::PREDICTION_RESULT, &result).map_err(bus)?;
+            ctx.publish(channels::PREDICTION_RESULT, &result).map_err(bus)?;
+            h.count(out_result);
         }
     }
     Ok(stats)

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use hrc_control::HOME_Q_RAD;
+use hrc_config::HOME_Q_RAD;
 use hrc_twin::{Plant, PlantConfig};
 
 fn plant(mass_scale: f64) -> Plant {

@@ -4,8 +4,9 @@
 
 use std::path::{Path, PathBuf};
 
-use hrc_control::{CellConfig, HOME_Q_RAD, ur10e_model};
-use hrc_twin::predictor::{PredictError, Predictor, Reason, SolverKind};
+use hrc_config::SolverChoice;
+use hrc_config::{CellConfig, HOME_Q_RAD, ur10e_model};
+use hrc_twin::predictor::{PredictError, Predictor, Reason};
 use hrc_twin::scenario::Scenario;
 
 fn root() -> PathBuf {
@@ -25,7 +26,7 @@ fn predictor(sc: &Scenario, threads: usize) -> Predictor {
         cfg,
         ur10e_model().expect("urdf"),
         threads,
-        SolverKind::ActiveSet,
+        SolverChoice::ActiveSet,
     )
     .expect("predictor")
 }

@@ -7,9 +7,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use hrc_bus::{Lcm, now_utime};
-use hrc_control::{CellConfig, HOME_Q_RAD, position_task, ur10e_model};
+use hrc_config::{CellConfig, Clock, HOME_Q_RAD, SolverChoice, ur10e_model};
+use hrc_control::position_task;
 use hrc_msgs::{channels, hrc};
-use hrc_twin::predictor::{Predictor, SolverKind};
+use hrc_twin::predictor::Predictor;
 use hrc_twin::twin_node::{TwinSync, run_twin};
 
 fn frame(turtlebot: [f64; 3]) -> hrc::MocapFrame {
@@ -35,15 +36,16 @@ fn the_twin_answers_requests_on_the_bus() {
         CellConfig::default_cell().expect("cfg"),
         ur10e_model().expect("urdf"),
         2,
-        SolverKind::ActiveSet,
+        SolverChoice::ActiveSet,
     )
     .expect("predictor");
     let lcm = Lcm::new(Some("memq://")).expect("memq");
     let results = lcm.subscribe::<hrc::PredictionResult>(channels::PREDICTION_RESULT, 16).expect("subscribe");
     let stop = Arc::new(AtomicBool::new(false));
     let node = {
-        let (lcm, stop) = (lcm.clone(), stop.clone());
-        std::thread::spawn(move || run_twin(&lcm, &predictor, &stop).expect("twin runs"))
+        let shutdown = hrc_node::Shutdown::from_flag(stop.clone());
+        let ctx = hrc_node::NodeContext::new(&lcm, hrc_node::NodeKind::Twin, &shutdown, None);
+        std::thread::spawn(move || run_twin(&ctx, &predictor, Clock::Wall).expect("twin runs"))
     };
     let wait = |id: i64| loop {
         if let Some(Ok(r)) = results.recv_timeout(Duration::from_secs(10)).expect("bus") {

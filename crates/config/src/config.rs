@@ -301,6 +301,21 @@ impl CellConfig {
         }
     }
 
+    /// Every tracked body the cell needs: the operator first, then the objects in
+    /// configuration order (the index of [`crate::fill_obstacles`] and of the trackers).
+    pub fn tracked_bodies(&self) -> impl Iterator<Item = &str> {
+        std::iter::once(self.operator.body.as_str()).chain(self.obstacles.iter().map(|o| o.body.as_str()))
+    }
+
+    /// The oldest pose allowed for tracked body `k` ([`CellConfig::tracked_bodies`]
+    /// order), s.
+    pub fn max_body_age_s(&self, k: usize) -> f64 {
+        match k {
+            0 => self.operator.max_age_s,
+            k => self.obstacles.get(k - 1).map_or(0.0, |o| o.max_age_s),
+        }
+    }
+
     /// Whether a TCP goal lies in the goal box.
     pub fn goal_in_workspace(&self, g: &Point3<f64>) -> bool {
         (0..3).all(|i| g[i] >= self.workspace.goal_min_m[i] && g[i] <= self.workspace.goal_max_m[i])

@@ -24,8 +24,9 @@
 
 use serde::Deserialize;
 
-use crate::predictor::Predictor;
-use crate::scenario::{BodySection, ScenarioError};
+use hrc_sim::{ScenePlacement, ScenePlan};
+use hrc_twin::predictor::Predictor;
+use hrc_twin::scenario::{BodySection, ScenarioError};
 
 /// A parsed job scenario.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -141,6 +142,23 @@ impl JobScenario {
             "one-way" => Ok(ScenarioMode::OneWay),
             m => Err(format!("mode {m:?} is neither \"bidirectional\" nor \"one-way\"")),
         }
+    }
+
+    /// The scene changes of a run: the scenario's placements, each `delay_s` after its
+    /// trigger (or `delay_override_s`, a participant's) and moved by `offset_m` in x and y.
+    pub fn scene_plan(&self, delay_override_s: Option<f64>, offset_m: [f64; 2]) -> ScenePlan {
+        ScenePlan::new(
+            self.placements
+                .iter()
+                .map(|p| ScenePlacement {
+                    when_task_starts: p.when_task_starts.saturating_sub(1),
+                    delay_s: delay_override_s.unwrap_or(p.delay_s),
+                    body: p.body.clone(),
+                    position_m: [p.position_m[0] + offset_m[0], p.position_m[1] + offset_m[1], p.position_m[2]],
+                    quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+                })
+                .collect(),
+        )
     }
 
     /// The job with every site resolved in `predictor`'s scene.

@@ -5,15 +5,19 @@
 //! [`Pace::Lockstep`] waits (up to a timeout) for the command computed from the state it
 //! just published, so a run goes as fast as the controller allows and every step sees
 //! the controller's answer to the previous one.
+//!
+//! Commands are followed from one controller at a time (by the sender of
+//! `joint_velocity_command_t`): a second controller's commands are refused, counted and
+//! reported in the node's status, and another controller is followed only after the
+//! first one has been silent for `hrc_node::SOURCE_SWITCH_US`.
 
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use hrc_bus::{Lcm, now_utime};
+use hrc_bus::now_utime;
 use hrc_msgs::{channels, hrc};
-
-use crate::TwinError;
-use crate::plant::Plant;
+use hrc_node::{Direction, NodeContext, SOURCE_SWITCH_US};
+use hrc_twin::TwinError;
+use hrc_twin::plant::Plant;
 
 /// How the simulation keeps time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -54,6 +58,9 @@ pub struct SimNodeConfig {
     /// False when the robot speaks only another protocol (RTDE, from `on_step`) and a
     /// bridge puts it on the bus; real-time pacing only.
     pub robot_on_bus: bool,
+    /// Publish mocap frames on the bus. False when the mocap goes out over NatNet (and a
+    /// bridge puts it on the bus) or comes from a real capture system.
+    pub mocap_on_bus: bool,
 }
 
 /// Counters of a run.
@@ -69,6 +76,8 @@ pub struct SimStats {
     pub expired_commands: u64,
     /// Lockstep waits that timed out.
     pub command_timeouts: u64,
+    /// Commands refused because another controller was followed.
+    pub second_controller_commands: u64,
     /// Simulated time, s.
     pub sim_time_s: f64,
     /// Wall time, s.
@@ -78,17 +87,30 @@ pub struct SimStats {
 /// Runs the plant on the bus. `on_step` runs after every physics step (scripted scene
 /// changes: moving the TurtleBot, the operator's hand).
 pub fn run_sim(
-    lcm: &Lcm,
+    ctx: &NodeContext,
     plant: &mut Plant,
     cfg: &SimNodeConfig,
-    stop: &AtomicBool,
     mut on_step: impl FnMut(&mut Plant),
 ) -> Result<SimStats, TwinError> {
-    let bus = |e: hrc_bus::BusError| TwinError::Bus(e.to_string());
+    let bus = TwinError::Bus;
+    let lcm = &ctx.lcm;
     if !cfg.robot_on_bus && cfg.pace != Pace::RealTime {
         return Err(TwinError::Config { field: "robot_on_bus = false needs real-time pacing", value: 0.0 });
     }
-    let commands = lcm.subscribe::<hrc::JointVelocityCommand>(channels::JOINT_VELOCITY_COMMAND, 64).map_err(bus)?;
+    let commands = lcm
+        .subscribe_guarded::<hrc::JointVelocityCommand>(
+            channels::JOINT_VELOCITY_COMMAND,
+            64,
+            ctx.guard().one_source(SOURCE_SWITCH_US),
+        )
+        .map_err(bus)?;
+    let h = &ctx.health;
+    let in_cmd = h.stream(channels::JOINT_VELOCITY_COMMAND, Direction::In);
+    let out_state = h.stream(channels::UR10E_STATE, Direction::Out);
+    let out_mocap = h.stream(channels::MOCAP, Direction::Out);
+    let refused = h.counter("commands_of_a_second_controller");
+    let mut reported_second = 0u64;
+    let mut last_refusal_step: Option<u64> = None;
     let dt = plant.timestep_s();
     let mocap_period = 1.0 / cfg.mocap_hz;
     let mut stats = SimStats::default();
@@ -119,7 +141,9 @@ pub fn run_sim(
     let mut next_mocap = 0.0;
     let mut seq = 0i64;
     let pace = cfg.pace;
+    h.ready();
     let apply = |c: &hrc::JointVelocityCommand, plant: &mut Plant, stats: &mut SimStats| {
+        h.count(in_cmd);
         let now = pace.stamp(plant);
         if c.valid_until_utime < now {
             stats.expired_commands += 1;
@@ -128,7 +152,8 @@ pub fn run_sim(
         plant.command(c.qd_radps, (c.valid_until_utime - c.utime).max(0) as f64 * 1e-6);
         stats.commands += 1;
     };
-    while !stop.load(Ordering::Relaxed) && cfg.duration_s.is_none_or(|d| plant.time_s() < d) {
+    while !ctx.shutdown.is_set() && cfg.duration_s.is_none_or(|d| plant.time_s() < d) {
+        h.beat(now_utime());
         // Publish what the robot measures now: the mocap frame (when one is due) before
         // the state, so that a controller woken by the state has the frame already — on
         // simulated time the run must not depend on which thread dispatched first.
@@ -150,12 +175,16 @@ pub fn run_sim(
                     b.quaternion_wxyz = q;
                 }
             }
-            lcm.publish(channels::MOCAP, &frame).map_err(bus)?;
+            if cfg.mocap_on_bus {
+                ctx.publish(channels::MOCAP, &frame).map_err(bus)?;
+                h.count(out_mocap);
+            }
             stats.mocap_frames += 1;
             next_mocap += mocap_period;
         }
         if cfg.robot_on_bus {
-            lcm.publish(channels::UR10E_STATE, &state).map_err(bus)?;
+            ctx.publish(channels::UR10E_STATE, &state).map_err(bus)?;
+            h.count(out_state);
         }
         // Commands.
         match cfg.pace {
@@ -163,7 +192,7 @@ pub fn run_sim(
             Pace::Lockstep | Pace::Simulated { .. } => {
                 let deadline = Instant::now() + cfg.command_timeout;
                 let mut answered = false;
-                while !answered && Instant::now() < deadline && !stop.load(Ordering::Relaxed) {
+                while !answered && Instant::now() < deadline && !ctx.shutdown.is_set() {
                     let left = deadline.saturating_duration_since(Instant::now());
                     if let Some(Ok(c)) = commands.recv_timeout(left.min(Duration::from_millis(5))).map_err(bus)? {
                         answered = c.msg.state_seq >= seq;
@@ -180,6 +209,22 @@ pub fn run_sim(
                         apply(&c.msg, plant, &mut stats);
                     }
                 }
+            }
+        }
+        if let Some(g) = commands.guard_stats() {
+            if g.second_source > reported_second {
+                h.add(refused, g.second_source - reported_second);
+                reported_second = g.second_source;
+                stats.second_controller_commands = g.second_source;
+                last_refusal_step = Some(stats.steps);
+                h.degraded(&format!(
+                    "refusing the commands of a second controller ({:x}); following {:x}",
+                    g.last_second_source, g.followed
+                ));
+            } else if last_refusal_step.is_some_and(|s| stats.steps - s > 500) {
+                // A second of simulated time without one.
+                last_refusal_step = None;
+                h.recovered();
             }
         }
         plant.step();

@@ -7,7 +7,7 @@
 //! publishes the output sample and runs the bridge's `speedj` program
 //! (`hrc_rtde::script::ScriptEmulator`) on the input registers, which gives the joint
 //! velocity the arm must follow. Only the bridge's own program (the text of
-//! `hrc_rtde::script::program` for [`crate::ur::script_config`]) is run: any other upload
+//! `hrc_rtde::script::program` for [`hrc_bridge::ur::script_config`]) is run: any other upload
 //! is logged and leaves the program stopped, as the emulator cannot run URScript. The
 //! robot is always powered, running and in normal safety mode unless a test says
 //! otherwise ([`SimRtdeRobot::set_safety_mode`]).
@@ -111,7 +111,7 @@ impl SimRtdeRobot {
                 (Some(addr), Some(std::thread::spawn(move || accept_programs(&l, &uploads, &stop))))
             }
         };
-        let config = crate::ur::script_config();
+        let config = hrc_bridge::ur::script_config();
         let program = script::program(&config).map_err(|e| SimRobotError(format!("program: {e}")))?;
         let sample = OutputSample {
             robot_mode: codes::ROBOT_MODE_RUNNING,
@@ -267,6 +267,20 @@ fn accept_programs(listener: &TcpListener, uploads: &Mutex<Vec<String>>, stop: &
                 eprintln!("sim robot: script port: {e}");
                 std::thread::sleep(Duration::from_millis(50));
             }
+        }
+    }
+}
+
+/// One control period of the simulated robot's RTDE face: publishes what `plant`
+/// measures and, with `apply_commands`, makes the plant follow the uploaded program.
+pub fn serve_rtde(robot: &mut SimRtdeRobot, plant: &mut hrc_twin::Plant, apply_commands: bool) {
+    let s = plant.measured_state();
+    let m = RobotSample { time_s: s.time_s, q_rad: s.q_rad, qd_radps: s.qd_radps, tcp_pose_base: s.tcp_pose_base };
+    let cmd = robot.step(&m, Instant::now());
+    if apply_commands {
+        match cmd {
+            ArmCommand::Velocity { qd_radps, valid_s } => plant.command(qd_radps, valid_s),
+            ArmCommand::Stop => plant.command([0.0; 6], 0.0),
         }
     }
 }

@@ -1,0 +1,42 @@
+//! The cell's configuration, and everything the live controller and the twin build from
+//! it — in one place, because the twin predicts what the controller will do only if
+//! both build the same thing.
+//!
+//! - [`config`]: [`CellConfig`] (`config/cell.toml`): every safety value required,
+//!   range-checked, the bad field named;
+//! - [`robot`]: the shipped UR10e model and its home configuration;
+//! - [`tracker`]: [`BodyTracker`], a tracked rigid body (pose, estimated velocity, age);
+//! - [`obstacles`]: [`fill_obstacles`], the barrier obstacles from the tracked bodies
+//!   and the clearances in force;
+//! - [`solver`]: [`cbf_controller`] and [`solver_for`], the CBF-QP and its solver, sized
+//!   from what the configuration can make;
+//! - [`clearance`]: [`Clearances`], the arm's distance to every tracked body as an
+//!   observer of the bus sees it;
+//! - [`Clock`]: where a node takes the time from.
+//!
+//! No I/O beyond parsing text, no clock, no wire types: the nodes convert at their edges.
+
+pub mod clearance;
+pub mod config;
+pub mod obstacles;
+pub mod robot;
+pub mod solver;
+pub mod tracker;
+
+pub use clearance::Clearances;
+pub use config::{CellConfig, ConfigError, DEFAULT_CELL_TOML};
+pub use obstacles::{BodyPose, fill_obstacles};
+pub use robot::{HOME_Q_RAD, UR10E_URDF, ur10e_model};
+pub use solver::{SolverChoice, cbf_controller, solver_for};
+pub use tracker::{BodySample, BodyTracker};
+
+/// Where a node takes the time from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Clock {
+    /// The wall clock (a real robot, a real-time plant): the watchdog acts when states
+    /// stop.
+    Wall,
+    /// The newest UR10e state's `utime` (a plant on simulated time): nothing happens
+    /// between states (the plant is paused, not lost).
+    State,
+}
