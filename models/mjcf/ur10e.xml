@@ -10,6 +10,10 @@
      two steps per command): at 2 ms the coupled velocity servos ring when every joint
      accelerates at once (a 0.08 rad/s step overshot to 0.58 rad/s at wrist 2 and
      the wrists then chattered at the step rate), at 1 ms they track within 0.01 rad/s.
+     The forcerange torques are not applied by MuJoCo's clamp: the plant and the twin
+     load this model through CellIndex, which turns the clamp off and limits each
+     command to what the torque allows instead (a clamped servo loses its implicit
+     damping and a saturated wrist chattered at the step rate; see CellIndex::servo).
      The robot's base frame is the model's world frame. -->
 <mujoco model="ur10e">
   <compiler angle="radian" autolimits="true"/>

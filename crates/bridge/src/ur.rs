@@ -110,6 +110,9 @@ const PI: f64 = std::f64::consts::PI;
 /// 500 Hz), or commands stop: a status register keeps its last value after a program ends.
 pub const HEARTBEAT_PACKAGES: u32 = 20;
 
+/// A bridge that has forwarded commands and gets none for this long reports it, s.
+pub const CONTROLLER_SILENCE_S: f64 = 0.5;
+
 /// Wait between uploads of a program that stopped while the robot ran normally, s.
 pub const REUPLOAD_INTERVAL_S: f64 = 2.0;
 
@@ -364,6 +367,9 @@ fn session(
 ) -> Result<(), SessionEnd> {
     let (lcm, commands, node) = (&io.ctx.lcm, &io.commands, &io.ctx.health);
     let mut reported_second = 0u64;
+    // When the newest bus command arrived, and whether its absence is reported.
+    let mut last_command: Option<Instant> = None;
+    let mut silent = false;
     let mut client = RtdeClient::connect(cfg.rtde_addr.as_str(), cfg.timeout)?;
     let version = client.controller_version()?;
     let hz = if version.major >= 5 { 500.0 } else { 125.0 };
@@ -471,6 +477,7 @@ fn session(
         while let Some(c) = commands.try_recv() {
             if let Ok(c) = c {
                 node.count(io.in_cmd);
+                last_command = Some(Instant::now());
                 let c = c.msg;
                 let window_s = (c.valid_until_utime - c.utime) as f64 * 1e-6;
                 if c.utime < connected_utime || window_s > MAX_VALIDITY_S || !c.qd_radps.iter().all(|v| v.is_finite()) {
@@ -479,6 +486,15 @@ fn session(
                 } else {
                     *newest = Some(c);
                 }
+            }
+        }
+        let now_silent = last_command.is_some_and(|t| t.elapsed().as_secs_f64() > CONTROLLER_SILENCE_S);
+        if now_silent != silent {
+            silent = now_silent;
+            if silent {
+                node.degraded("no command from a controller for 0.5 s: the robot holds");
+            } else {
+                node.recovered();
             }
         }
         if let Some(g) = commands.guard_stats()

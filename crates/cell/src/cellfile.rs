@@ -359,3 +359,19 @@ skill_id = ["amzn1.ask.skill.x"]
         assert!(e.to_string().contains("speed"), "{e}");
     }
 }
+
+#[cfg(test)]
+mod example {
+    use super::*;
+
+    #[test]
+    fn the_example_in_config_parses() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/cell-ur10e.toml");
+        let c = CellFile::read(&path).expect("the shipped example is valid");
+        assert_eq!(
+            c.nodes,
+            vec![NodeKind::BridgeUr, NodeKind::BridgeNatnet, NodeKind::Controller, NodeKind::Twin, NodeKind::Voice]
+        );
+        assert_eq!(c.robot.map(|r| r.host), Some("192.168.1.10".to_owned()));
+    }
+}

@@ -3,10 +3,15 @@
 //!
 //! The node also keeps a [`Directory`] of the nodes on the bus. With
 //! [`DecisionNode::require_nodes`], a check is never sent while the twin or the
-//! controller is not running, and a motion never while the controller is not: the
-//! machine hears at once that the check or the motion could not be done, and why ("I
-//! cannot check that right now: the twin is not running"), so in bidirectional mode
-//! nothing moves that was not checked.
+//! controller is not running: it waits up to 2 s for them (a restarted node is back
+//! within that), then the machine hears that it could not be done, and why ("I cannot
+//! check that right now: the twin is not running"). A motion sent while no controller
+//! runs fails the same way when none comes within 2 s. So in bidirectional mode nothing
+//! moves that was not checked.
+//!
+//! A controller that reported the task in force and then reports another one without
+//! having refused it has lost it (it restarted, or dropped it when the robot did): the
+//! machine hears that the motion was interrupted, holds, and checks again.
 
 use std::time::Duration;
 
@@ -63,7 +68,18 @@ pub struct DecisionNode {
     directory: Directory,
     /// Checks and motions need a running twin and controller.
     require_nodes: bool,
+    /// Checks waiting for the twin or the controller, with their deadline, µs.
+    waiting_checks: Vec<(i64, hrc::PredictionRequest)>,
+    /// Motions sent while no controller was seen, with their deadline, µs.
+    waiting_moves: Vec<(i64, i64)>,
 }
+
+/// What a check needs on the bus.
+const CHECK_NEEDS: &[NodeKind] = &[NodeKind::Twin, NodeKind::Controller];
+
+/// How long a check waits for the twin or the controller before it fails, µs (within
+/// the machine's check timeout, and well within Alexa's 8 s).
+const NODE_WAIT_US: i64 = 2_000_000;
 
 impl DecisionNode {
     fn sent_utime(&self) -> i64 {
@@ -87,6 +103,8 @@ impl DecisionNode {
             task_seen: false,
             directory: Directory::new(),
             require_nodes: false,
+            waiting_checks: Vec::new(),
+            waiting_moves: Vec::new(),
         }
     }
 
@@ -218,9 +236,48 @@ impl DecisionNode {
         Vec::new()
     }
 
-    /// Fires due timers; re-sends the newest task until the controller has it.
+    /// Fires due timers; re-sends the newest task until the controller has it; sends
+    /// the checks that waited for the twin and the controller, or fails them.
     pub fn on_tick(&mut self, now: i64) -> Vec<Outgoing> {
         let mut out = Vec::new();
+        if !self.waiting_moves.is_empty() {
+            let missing = self.missing(&[NodeKind::Controller], now);
+            for (deadline, task_id) in std::mem::take(&mut self.waiting_moves) {
+                match &missing {
+                    None => {}
+                    Some(why) if now >= deadline => {
+                        let fb = ControlFeedback {
+                            task_id,
+                            reached: false,
+                            stalled: false,
+                            rejected: Some(why.clone()),
+                            fault: None,
+                        };
+                        out.extend(self.feed(Event::Control(fb), now));
+                    }
+                    Some(_) => self.waiting_moves.push((deadline, task_id)),
+                }
+            }
+        }
+        if !self.waiting_checks.is_empty() {
+            let missing = self.missing(CHECK_NEEDS, now);
+            for (deadline, req) in std::mem::take(&mut self.waiting_checks) {
+                match &missing {
+                    None => out.push(Outgoing::Prediction(req)),
+                    Some(why) if now >= deadline => {
+                        let outcome = PredictionOutcome {
+                            check_id: req.request_id,
+                            feasible: false,
+                            reason: format!("I cannot check that right now: {why}."),
+                            time_to_goal_s: None,
+                            alternatives: Vec::new(),
+                        };
+                        out.extend(self.feed(Event::Predicted(outcome), now));
+                    }
+                    Some(_) => self.waiting_checks.push((deadline, req)),
+                }
+            }
+        }
         if !self.task_seen
             && let Some(t) = &self.last_task
         {
@@ -285,15 +342,10 @@ impl DecisionNode {
                 }
                 Action::Move { task_id, motion } => {
                     out.push(self.task(self.active_task(task_id, &motion, now)));
-                    if let Some(why) = self.missing(&[NodeKind::Controller], now) {
-                        let fb = ControlFeedback {
-                            task_id,
-                            reached: false,
-                            stalled: false,
-                            rejected: Some(why),
-                            fault: None,
-                        };
-                        out.extend(self.feed(Event::Control(fb), now));
+                    if self.missing(&[NodeKind::Controller], now).is_some() {
+                        // The task goes out (and is re-sent until the controller has it);
+                        // a controller that does not come in time refuses it.
+                        self.waiting_moves.push((now + NODE_WAIT_US, task_id));
                     }
                 }
                 Action::Hold { task_id } => {
@@ -302,27 +354,22 @@ impl DecisionNode {
                 Action::Stop { task_id } => {
                     out.push(self.task(still(task_id, hrc::ActiveTask::KIND_NONE, "stop", now)));
                 }
-                Action::Check { check_id, .. }
-                    if let Some(why) = self.missing(&[NodeKind::Twin, NodeKind::Controller], now) =>
-                {
-                    let outcome = PredictionOutcome {
-                        check_id,
-                        feasible: false,
-                        reason: format!("I cannot check that right now: {why}."),
-                        time_to_goal_s: None,
-                        alternatives: Vec::new(),
-                    };
-                    out.extend(self.feed(Event::Predicted(outcome), now));
-                }
                 Action::Check { check_id, motion, allow_relaxation } => {
-                    out.push(Outgoing::Prediction(hrc::PredictionRequest {
+                    let req = hrc::PredictionRequest {
                         utime: now,
                         request_id: check_id,
                         task: self.active_task(check_id, &motion, now),
                         horizon_s: self.check.horizon_s,
                         allow_relaxation,
                         max_alternatives: self.check.max_alternatives,
-                    }));
+                    };
+                    if self.missing(CHECK_NEEDS, now).is_some() {
+                        // A node restarting is back within a second or two: the check
+                        // waits for it (on_tick), and fails only when it does not come.
+                        self.waiting_checks.push((now + NODE_WAIT_US, req));
+                    } else {
+                        out.push(Outgoing::Prediction(req));
+                    }
                 }
                 Action::StartTimer { timer, after_s } => {
                     self.timers.push((now + (after_s * 1e6) as i64, timer));

@@ -181,13 +181,15 @@ impl Watch {
         let mut observer = BusObserver::new(cfg)?;
         let done = Arc::new(AtomicBool::new(false));
         let handle = {
-            let (done, shutdown) = (done.clone(), ctx.shutdown.clone());
+            let (done, shutdown, health) = (done.clone(), ctx.shutdown.clone(), ctx.health.clone());
             std::thread::Builder::new().name("observer".into()).spawn(move || {
                 let mut last_decision = None;
                 // After the end is asked, what is already queued is still taken.
                 let mut last_pass = false;
                 loop {
                     let ending = done.load(Ordering::Relaxed) || shutdown.is_set();
+                    // The watch runs as long as its node does: it is the node's heartbeat.
+                    health.beat(hrc_bus::now_utime());
                     let got = if ending { None } else { states.recv_timeout(Duration::from_millis(20)).ok().flatten() };
                     while let Some(t) = tasks.try_recv() {
                         if let Ok(t) = t {

@@ -167,13 +167,20 @@ fn err(field: impl Into<String>, message: impl Into<String>) -> ConfigError {
     ConfigError { field: field.into(), message: message.into() }
 }
 
-fn positive(field: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(err(field, format!("must be finite and > 0, is {v}"))) }
+/// `v` in `(lo, hi]` (`lo` excluded) or `[lo, hi]` with `closed`.
+fn within(field: &str, v: f64, lo: f64, hi: f64, closed: bool, unit: &str) -> Result<(), ConfigError> {
+    let ok = v.is_finite() && v <= hi && if closed { v >= lo } else { v > lo };
+    if ok {
+        Ok(())
+    } else {
+        let open = if closed { "[" } else { "(" };
+        Err(err(field, format!("must be in {open}{lo}, {hi}]{unit}, is {v}")))
+    }
 }
 
-fn non_negative(field: &str, v: f64) -> Result<(), ConfigError> {
-    if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(err(field, format!("must be finite and >= 0, is {v}"))) }
-}
+/// Objects a configuration may name: each is a constraint row of the 500 Hz QP, so
+/// their number is bounded like every other value.
+pub const MAX_OBJECTS: usize = 8;
 
 impl CellConfig {
     /// Parses and validates a TOML document; `origin` names it in errors.
@@ -188,7 +195,9 @@ impl CellConfig {
         Self::from_toml(DEFAULT_CELL_TOML, "config/cell.toml (embedded)")
     }
 
-    /// Checks every range; the error names the first bad field.
+    /// Checks every range; the error names the first bad field. Every safety value has
+    /// a physical range, so that a typo (a validity of an hour, a period of 1e308 s)
+    /// stops start-up instead of running.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let c = &self.cbf;
         for (f, v) in [
@@ -199,31 +208,44 @@ impl CellConfig {
             ("cbf.gamma_joint", c.gamma_joint),
             ("cbf.gamma_obstacle", c.gamma_obstacle),
             ("cbf.gamma_workspace", c.gamma_workspace),
-            ("cbf.slack_weight", c.slack_weight),
-            ("cbf.dt_s", c.dt_s),
-            ("limits.accel_max_radps2", self.limits.accel_max_radps2),
-            ("watchdog.command_validity_s", self.watchdog.command_validity_s),
-            ("watchdog.stall_time_s", self.watchdog.stall_time_s),
-            ("operator.radius_m", self.operator.radius_m),
-            ("operator.separation_m", self.operator.separation_m),
-            ("operator.max_age_s", self.operator.max_age_s),
         ] {
-            positive(f, v)?;
+            within(f, v, 0.0, 1e4, false, "")?;
         }
-        non_negative("watchdog.stall_progress_m", self.watchdog.stall_progress_m)?;
+        within("cbf.slack_weight", c.slack_weight, 0.0, 1e9, false, "")?;
+        // The UR e-Series runs RTDE at 500 Hz; slower than 50 Hz is no live control.
+        within("cbf.dt_s", c.dt_s, 0.0005, 0.02, true, " s")?;
+        within("limits.accel_max_radps2", self.limits.accel_max_radps2, 0.0, 100.0, false, " rad/s²")?;
         let s = self.limits.speed_scale_min;
-        if !(s.is_finite() && s > 0.0 && s <= 1.0) {
-            return Err(err("limits.speed_scale_min", format!("must be in (0, 1], is {s}")));
+        within("limits.speed_scale_min", s, 0.0, 1.0, false, "")?;
+        let w = &self.watchdog;
+        // A command outlives a dead controller by its validity: at most 0.1 s.
+        within("watchdog.command_validity_s", w.command_validity_s, 0.0, 0.1, false, " s")?;
+        if !(1..=50).contains(&w.state_timeout_periods) {
+            return Err(err(
+                "watchdog.state_timeout_periods",
+                format!("must be in [1, 50], is {}", w.state_timeout_periods),
+            ));
         }
-        if self.watchdog.state_timeout_periods == 0 {
-            return Err(err("watchdog.state_timeout_periods", "must be at least 1"));
+        let timeout_s = f64::from(w.state_timeout_periods) * c.dt_s;
+        if timeout_s > 0.1 {
+            return Err(err(
+                "watchdog.state_timeout_periods",
+                format!(
+                    "{} periods of {} s is {timeout_s} s: a state may be at most 0.1 s old",
+                    w.state_timeout_periods, c.dt_s
+                ),
+            ));
         }
+        within("watchdog.stall_time_s", w.stall_time_s, 0.0, 10.0, false, " s")?;
+        within("watchdog.stall_progress_m", w.stall_progress_m, 0.0, 0.1, true, " m")?;
         for i in 0..3 {
             let (lo, hi) = (self.workspace.goal_min_m[i], self.workspace.goal_max_m[i]);
-            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            within(&format!("workspace.goal_min_m[{i}]"), lo, -5.0, 5.0, true, " m")?;
+            within(&format!("workspace.goal_max_m[{i}]"), hi, -5.0, 5.0, true, " m")?;
+            if lo >= hi {
                 return Err(err(
                     format!("workspace.goal_min_m[{i}]"),
-                    format!("must be finite and below goal_max_m ({lo} vs {hi})"),
+                    format!("must be below goal_max_m ({lo} vs {hi})"),
                 ));
             }
         }
@@ -232,12 +254,17 @@ impl CellConfig {
             if !(n.is_finite() && n > 1e-9) {
                 return Err(err(format!("workspace.planes[{k}].normal"), "must be a non-zero vector"));
             }
-            if !p.offset_m.is_finite() {
-                return Err(err(format!("workspace.planes[{k}].offset_m"), "must be finite"));
-            }
+            within(&format!("workspace.planes[{k}].offset_m"), p.offset_m, -5.0, 5.0, true, " m")?;
         }
-        if self.operator.body.is_empty() {
+        let o = &self.operator;
+        if o.body.is_empty() {
             return Err(err("operator.body", "must name a mocap rigid body"));
+        }
+        within("operator.radius_m", o.radius_m, 0.0, 1.0, false, " m")?;
+        within("operator.separation_m", o.separation_m, 0.0, 2.0, false, " m")?;
+        within("operator.max_age_s", o.max_age_s, 0.0, 0.5, false, " s")?;
+        if self.obstacles.len() > MAX_OBJECTS {
+            return Err(err("obstacles", format!("at most {MAX_OBJECTS} objects, has {}", self.obstacles.len())));
         }
         for (k, o) in self.obstacles.iter().enumerate() {
             let f = |name: &str| format!("obstacles[{k}].{name}");
@@ -247,24 +274,25 @@ impl CellConfig {
             if self.obstacles[..k].iter().any(|p| p.body == o.body) {
                 return Err(err(f("body"), format!("{} is configured twice", o.body)));
             }
+            let size = |name: &str, v: f64| within(&f(name), v, 0.0, 5.0, false, " m");
             match o.shape {
-                ShapeSection::Sphere { radius_m } => positive(&f("shape.radius_m"), radius_m)?,
+                ShapeSection::Sphere { radius_m } => size("shape.radius_m", radius_m)?,
                 ShapeSection::Box { half_extents_m } => {
                     for (i, v) in half_extents_m.iter().enumerate() {
-                        positive(&f(&format!("shape.half_extents_m[{i}]")), *v)?;
+                        size(&format!("shape.half_extents_m[{i}]"), *v)?;
                     }
                 }
                 ShapeSection::Cylinder { radius_m, half_height_m } => {
-                    positive(&f("shape.radius_m"), radius_m)?;
-                    positive(&f("shape.half_height_m"), half_height_m)?;
+                    size("shape.radius_m", radius_m)?;
+                    size("shape.half_height_m", half_height_m)?;
                 }
             }
-            non_negative(&f("clearance_m"), o.clearance_m)?;
-            non_negative(&f("min_clearance_m"), o.min_clearance_m)?;
+            within(&f("clearance_m"), o.clearance_m, 0.0, 2.0, true, " m")?;
+            within(&f("min_clearance_m"), o.min_clearance_m, 0.0, 2.0, true, " m")?;
             if o.min_clearance_m > o.clearance_m {
                 return Err(err(f("min_clearance_m"), "must not exceed clearance_m"));
             }
-            positive(&f("max_age_s"), o.max_age_s)?;
+            within(&f("max_age_s"), o.max_age_s, 0.0, 0.5, false, " s")?;
         }
         self.cbf_params().validate().map_err(|e| err(format!("cbf.{}", e.field), e.to_string()))?;
         Ok(())
@@ -340,6 +368,7 @@ impl ShapeSection {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::strategy::Strategy as _;
 
     #[test]
     fn the_shipped_configuration_is_valid() {
@@ -369,8 +398,63 @@ mod tests {
             let e = CellConfig::from_toml(&text, "t.toml").expect_err(to);
             assert_eq!(e.field, field, "{e}");
         }
+        // Values of the right type outside their physical range.
+        for (from, to, field) in [
+            ("dt_s = 0.002", "dt_s = 1e308", "cbf.dt_s"),
+            ("command_validity_s = 0.01", "command_validity_s = 3600.0", "watchdog.command_validity_s"),
+            ("state_timeout_periods = 3", "state_timeout_periods = 4000000000", "watchdog.state_timeout_periods"),
+            ("max_age_s = 0.05\n", "max_age_s = 1e9\n", "operator.max_age_s"),
+            ("radius_m = 0.06", "radius_m = 1e300", "operator.radius_m"),
+        ] {
+            let text = DEFAULT_CELL_TOML.replacen(from, to, 1);
+            assert_ne!(text, DEFAULT_CELL_TOML, "{from}");
+            let e = CellConfig::from_toml(&text, "t.toml").expect_err(to);
+            assert_eq!(e.field, field, "{e}");
+        }
         let unknown = DEFAULT_CELL_TOML.replace("rho_task = 5.0", "rho_task = 5.0\nrho_taks = 1.0");
         let e = CellConfig::from_toml(&unknown, "t.toml").expect_err("unknown field");
         assert!(e.message.contains("rho_taks"), "{e}");
+    }
+
+    /// Every `key = number` line of the shipped file, as (line index, key).
+    fn numeric_lines() -> Vec<(usize, String)> {
+        DEFAULT_CELL_TOML
+            .lines()
+            .enumerate()
+            .filter_map(|(i, l)| {
+                let (k, v) = l.split_once(" = ")?;
+                v.trim().parse::<f64>().ok().map(|_| (i, k.trim().to_owned()))
+            })
+            .collect()
+    }
+
+    proptest::proptest! {
+        /// Any number in any numeric field: the file is refused with the field named, or
+        /// accepted and then builds a controller. Never a panic.
+        #[test]
+        fn any_number_in_any_field_is_refused_by_name_or_builds(
+            pick in 0usize..1000,
+            value in proptest::prop_oneof![
+                proptest::num::f64::ANY,
+                (-1e3f64..1e3),
+                (0.0f64..1.0),
+                proptest::num::i64::ANY.prop_map(|v| v as f64),
+            ],
+        ) {
+            let lines = numeric_lines();
+            let (at, key) = &lines[pick % lines.len()];
+            let text: String = DEFAULT_CELL_TOML
+                .lines()
+                .enumerate()
+                .map(|(i, l)| if i == *at { format!("{key} = {value:?}\n") } else { format!("{l}\n") })
+                .collect();
+            match CellConfig::from_toml(&text, "t.toml") {
+                Ok(cfg) => {
+                    let model = crate::ur10e_model().expect("model");
+                    proptest::prop_assert!(crate::cbf_controller(&cfg, model).is_ok(), "{key} = {value:?} accepted but builds no controller");
+                }
+                Err(e) => proptest::prop_assert!(!e.field.is_empty() && !e.message.is_empty(), "{e}"),
+            }
+        }
     }
 }

@@ -133,6 +133,7 @@ pub fn run(ctx: &NodeContext, node: &mut ControllerNode, clock: Clock) -> Result
     let rejected = h.counter("tasks_rejected");
     let period = std::time::Duration::from_secs_f64(node.config().cbf.dt_s);
     let mut stats = RunStats::default();
+    let mut last_hold: Option<i64> = None;
     h.ready();
     while !ctx.shutdown.is_set() {
         let first = states.recv_timeout(period)?;
@@ -183,10 +184,14 @@ pub fn run(ctx: &NodeContext, node: &mut ControllerNode, clock: Clock) -> Result
             None => node.watchdog(now),
         };
         let Some((cmd, status)) = out else { continue };
+        // The node reports holding at once, and normal again only after a quarter of a
+        // second without: a stream with a gap now and then does not make it flap.
         if status.flags & HOLD_FLAGS != 0 {
             stats.watchdog_ticks += 1;
             h.degraded(hold_reason(status.flags));
-        } else {
+            last_hold = Some(wall);
+        } else if last_hold.is_some_and(|t| wall - t > RECOVER_AFTER_US) {
+            last_hold = None;
             h.recovered();
         }
         ctx.publish(channels::JOINT_VELOCITY_COMMAND, cmd)?;
@@ -196,6 +201,9 @@ pub fn run(ctx: &NodeContext, node: &mut ControllerNode, clock: Clock) -> Result
     }
     Ok(stats)
 }
+
+/// The controller reports normal again this long after it last held zero, µs.
+const RECOVER_AFTER_US: i64 = 250_000;
 
 /// Flags that make the controller command zero.
 const HOLD_FLAGS: i32 = hrc::ControlStatus::FLAG_STATE_STALE

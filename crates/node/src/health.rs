@@ -7,7 +7,8 @@
 //! `hrc status`, never a message.
 
 use std::sync::atomic::{AtomicI64, AtomicU8, AtomicU64, AtomicUsize, Ordering};
-use std::sync::{Mutex, OnceLock, PoisonError};
+use std::sync::{Arc, Condvar, Mutex, OnceLock, PoisonError};
+use std::time::Duration;
 
 use crate::{NodeKind, NodeState};
 
@@ -78,13 +79,42 @@ struct CounterSlot {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Stream(usize);
 
+impl Stream {
+    /// A handle that counts nothing (for a channel a node does not use this run).
+    pub const NONE: Stream = Stream(usize::MAX);
+}
+
 /// A registered counter (copyable handle).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Counter(usize);
 
+/// Wakes a status publisher when a node's state changes, so that the change is on the
+/// bus at once (a composition waits for it) instead of at the next poll.
+#[derive(Debug, Default)]
+pub struct StatusWaker {
+    changed: Mutex<bool>,
+    cv: Condvar,
+}
+
+impl StatusWaker {
+    /// Marks a change and wakes the waiting publisher.
+    pub fn wake(&self) {
+        *self.changed.lock().unwrap_or_else(PoisonError::into_inner) = true;
+        self.cv.notify_all();
+    }
+
+    /// Waits up to `timeout` for a change; returns whether there was one.
+    pub fn wait(&self, timeout: Duration) -> bool {
+        let g = self.changed.lock().unwrap_or_else(PoisonError::into_inner);
+        let (mut g, _) = self.cv.wait_timeout_while(g, timeout, |c| !*c).unwrap_or_else(PoisonError::into_inner);
+        std::mem::take(&mut *g)
+    }
+}
+
 /// A node's health, shared by its loop and its status publisher.
 #[derive(Debug)]
 pub struct Health {
+    waker: OnceLock<Arc<StatusWaker>>,
     identity: Identity,
     state: AtomicU8,
     detail: Mutex<String>,
@@ -139,6 +169,7 @@ impl Health {
     /// A starting node with this identity.
     pub fn with_identity(identity: Identity) -> Health {
         Health {
+            waker: OnceLock::new(),
             identity,
             state: AtomicU8::new(state_index(NodeState::Starting)),
             detail: Mutex::new(String::new()),
@@ -228,7 +259,17 @@ impl Health {
             d.clear();
             d.push_str(detail);
         }
-        self.state.store(state_index(state), Ordering::Relaxed);
+        let before = self.state.swap(state_index(state), Ordering::Relaxed);
+        if before != state_index(state)
+            && let Some(w) = self.waker.get()
+        {
+            w.wake();
+        }
+    }
+
+    /// Who to wake when the state changes (the status publisher; set once).
+    pub fn set_waker(&self, waker: Arc<StatusWaker>) {
+        let _ = self.waker.set(waker);
     }
 
     /// Subscribed to everything it reads: it runs.

@@ -31,7 +31,9 @@ use hrc_bus::auth::{CellKey, Guard, Signer};
 use hrc_bus::{BusError, Lcm, Message};
 
 pub use directory::{Absence, Directory, NodeEntry, STATUS_TIMEOUT_S};
-pub use health::{Counter, Direction, Health, HealthSnapshot, Identity, MAX_COUNTERS, MAX_STREAMS, Stream};
+pub use health::{
+    Counter, Direction, Health, HealthSnapshot, Identity, MAX_COUNTERS, MAX_STREAMS, StatusWaker, Stream,
+};
 pub use publisher::{
     LOOP_STALL_US, NotReady, STATUS_PERIOD_US, StatusPublisher, StatusThread, spawn_status_thread, wait_ready,
 };

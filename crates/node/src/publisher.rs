@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use hrc_bus::{BusError, Lcm, now_utime};
 use hrc_msgs::{channels, hrc};
 
-use crate::health::{Direction, Health};
+use crate::health::{Direction, Health, StatusWaker};
 use crate::{NodeKind, NodeState, Shutdown};
 
 /// Every node reports this often, µs.
@@ -159,9 +159,14 @@ impl Drop for StatusThread {
     }
 }
 
-/// Publishes the statuses of `healths` on `lcm` every 50 ms as due, until finished.
+/// Publishes the statuses of `healths` on `lcm` as they fall due (2 Hz) and as soon as a
+/// state changes, until finished.
 pub fn spawn_status_thread(lcm: &Lcm, healths: Vec<Arc<Health>>) -> std::io::Result<StatusThread> {
     let stop = Arc::new(AtomicBool::new(false));
+    let waker = Arc::new(StatusWaker::default());
+    for h in &healths {
+        h.set_waker(waker.clone());
+    }
     let handle = {
         let (lcm, stop) = (lcm.clone(), stop.clone());
         std::thread::Builder::new().name("node-status".into()).spawn(move || {
@@ -169,7 +174,8 @@ pub fn spawn_status_thread(lcm: &Lcm, healths: Vec<Arc<Health>>) -> std::io::Res
             while !stop.load(Ordering::Relaxed) {
                 // A failed publish is retried at the next tick; the nodes go on.
                 let _ = p.tick(&lcm, now_utime(), false);
-                std::thread::sleep(Duration::from_millis(50));
+                // Woken at once by a state change, else every 50 ms for the periodic ones.
+                waker.wait(Duration::from_millis(50));
             }
             p
         })?

@@ -15,9 +15,15 @@ use std::time::{Duration, Instant};
 
 use hrc_bus::now_utime;
 use hrc_msgs::{channels, hrc};
-use hrc_node::{Direction, NodeContext, SOURCE_SWITCH_US};
+use hrc_node::{Direction, NodeContext, SOURCE_SWITCH_US, Stream};
 use hrc_twin::TwinError;
 use hrc_twin::plant::Plant;
+
+/// A robot that has had commands and gets none for this long reports it.
+const CONTROLLER_SILENCE: Duration = Duration::from_millis(500);
+
+/// A stream handle that counts nothing (a face that is not on the bus).
+const NOT_ON_BUS: Stream = Stream::NONE;
 
 /// How the simulation keeps time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -105,9 +111,13 @@ pub fn run_sim(
         )
         .map_err(bus)?;
     let h = &ctx.health;
-    let in_cmd = h.stream(channels::JOINT_VELOCITY_COMMAND, Direction::In);
-    let out_state = h.stream(channels::UR10E_STATE, Direction::Out);
-    let out_mocap = h.stream(channels::MOCAP, Direction::Out);
+    // Only what it really reads and writes on the bus is reported.
+    let in_cmd = if cfg.robot_on_bus { h.stream(channels::JOINT_VELOCITY_COMMAND, Direction::In) } else { NOT_ON_BUS };
+    let out_state = if cfg.robot_on_bus { h.stream(channels::UR10E_STATE, Direction::Out) } else { NOT_ON_BUS };
+    let out_mocap = if cfg.mocap_on_bus { h.stream(channels::MOCAP, Direction::Out) } else { NOT_ON_BUS };
+    // When the followed controller fell silent (real time, on the bus).
+    let mut last_command: Option<Instant> = None;
+    let mut silent = false;
     let refused = h.counter("commands_of_a_second_controller");
     let mut reported_second = 0u64;
     let mut last_refusal_step: Option<u64> = None;
@@ -187,6 +197,7 @@ pub fn run_sim(
             h.count(out_state);
         }
         // Commands.
+        let commands_before = stats.commands;
         match cfg.pace {
             Pace::RealTime if !cfg.robot_on_bus => while commands.try_recv().is_some() {},
             Pace::Lockstep | Pace::Simulated { .. } => {
@@ -209,6 +220,20 @@ pub fn run_sim(
                         apply(&c.msg, plant, &mut stats);
                     }
                 }
+            }
+        }
+        if stats.commands > commands_before {
+            last_command = Some(Instant::now());
+        }
+        let now_silent = cfg.robot_on_bus
+            && cfg.pace == Pace::RealTime
+            && last_command.is_some_and(|t| t.elapsed() > CONTROLLER_SILENCE);
+        if now_silent != silent {
+            silent = now_silent;
+            if silent {
+                h.degraded("no command from a controller for 0.5 s: the arm holds");
+            } else {
+                h.recovered();
             }
         }
         if let Some(g) = commands.guard_stats() {

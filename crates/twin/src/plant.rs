@@ -34,6 +34,10 @@ pub(crate) struct CellIndex {
     pub dof_adr: [usize; 6],
     /// Velocity actuator of each arm joint.
     pub actuator: [usize; 6],
+    /// How far each arm actuator's command may be from the joint's velocity, rad/s
+    /// (below, above): what its torque limit (the MJCF's `forcerange`) allows, applied
+    /// by [`CellIndex::servo`] instead of MuJoCo's clamp.
+    pub servo_band_radps: [(f64, f64); 6],
     /// The shoulder body, root of the arm's subtree.
     pub shoulder: usize,
     /// Mocap bodies: (body name, mocap index).
@@ -41,7 +45,10 @@ pub(crate) struct CellIndex {
 }
 
 impl CellIndex {
-    pub(crate) fn resolve(model: &MjModel) -> Result<Self, TwinError> {
+    /// Finds the cell's joints, actuators and mocap bodies in `model`, and moves the arm
+    /// actuators' torque limits from MuJoCo's clamp to [`CellIndex::servo`] (see there
+    /// why): the model is changed, the limits themselves are not.
+    pub(crate) fn resolve(model: &mut MjModel) -> Result<Self, TwinError> {
         let id = |kind, name: &str| {
             model
                 .name_to_id(kind, name)
@@ -50,11 +57,23 @@ impl CellIndex {
         let mut qpos_adr = [0; 6];
         let mut dof_adr = [0; 6];
         let mut actuator = [0; 6];
+        let mut servo_band_radps = [(f64::NEG_INFINITY, f64::INFINITY); 6];
+        let h = model.ffi().opt.timestep;
         for (i, j) in JOINTS.iter().enumerate() {
             let jid = id(MjtObjBase::mjOBJ_JOINT, j)?;
             qpos_adr[i] = model.jnt_qposadr()[jid] as usize;
             dof_adr[i] = model.jnt_dofadr()[jid] as usize;
-            actuator[i] = id(MjtObjBase::mjOBJ_ACTUATOR, &j.replace("_joint", ""))?;
+            let a = id(MjtObjBase::mjOBJ_ACTUATOR, &j.replace("_joint", ""))?;
+            actuator[i] = a;
+            let kv = model.actuator_gainprm()[a][0];
+            let inertia = model.dof_m0()[dof_adr[i]];
+            let [lo, hi] = model.actuator_forcerange()[a];
+            if model.actuator_forcelimited()[a] && kv > 0.0 && inertia > 0.0 {
+                // The implicit step gives the force kv (ctrl − qvel) I / (I + h kv): it
+                // is the limit f at ctrl − qvel = f (1/kv + h/I).
+                let band = |f: f64| f * (1.0 / kv + h / inertia);
+                servo_band_radps[i] = (band(lo), band(hi));
+            }
         }
         let shoulder = id(MjtObjBase::mjOBJ_BODY, "shoulder_link")?;
         let mut mocap = Vec::new();
@@ -66,7 +85,29 @@ impl CellIndex {
                 mocap.push((name.to_owned(), m as usize));
             }
         }
-        Ok(CellIndex { qpos_adr, dof_adr, actuator, shoulder, mocap })
+        for &a in &actuator {
+            model.actuator_forcelimited_mut()[a] = false;
+        }
+        Ok(CellIndex { qpos_adr, dof_adr, actuator, servo_band_radps, shoulder, mocap })
+    }
+
+    /// The velocity command of joint `i` for `desired_radps` at the joint's velocity
+    /// `qvel_radps`, kept to what the actuator's torque limit allows.
+    ///
+    /// Why not MuJoCo's own clamp: a clamped actuator drops out of the implicit
+    /// integrator's damping, and a wrist servo (kv 800 on a small inertia, 54 N·m) then
+    /// overshoots by the whole torque limit every 1 ms step: its velocity alternated
+    /// between two values 0.2–0.4 rad/s apart while its position barely moved (a
+    /// simulated arm that reported 0.22 rad/s on a still wrist). Limiting the command
+    /// instead keeps the servo's damping implicit, stable at any gain, and never
+    /// overshoots. The band is computed with the joint's inertia at the model's
+    /// reference pose (`dof_M0`, the arm stretched out, its largest for the shoulder
+    /// and elbow): where the arm's inertia is smaller the torque stays below the limit,
+    /// never above it (up to the coupling between joints). The plant and the twin both
+    /// command through here.
+    pub(crate) fn servo(&self, i: usize, desired_radps: f64, qvel_radps: f64) -> f64 {
+        let (lo, hi) = self.servo_band_radps[i];
+        desired_radps.clamp(qvel_radps + lo, qvel_radps + hi)
     }
 
     /// The mocap index of a body.
@@ -185,7 +226,7 @@ impl Plant {
         crate::check_mujoco()?;
         let mut model = MjModel::from_xml(path)
             .map_err(|e| TwinError::Model { source_name: path.display().to_string(), message: e.to_string() })?;
-        let index = CellIndex::resolve(&model)?;
+        let index = CellIndex::resolve(&mut model)?;
         let tcp_site = model
             .name_to_id(MjtObjBase::mjOBJ_SITE, "tcp")
             .ok_or_else(|| TwinError::MissingName { kind: "site".into(), name: "tcp".into() })?;
@@ -272,8 +313,8 @@ impl Plant {
             let limit = SERVO_INTEGRAL_LIMIT_RADPS / SERVO_INTEGRAL_GAIN_PER_S;
             let acc = self.servo_integral_rad[i] + (qd[i] - qd_true[i]) * dt;
             self.servo_integral_rad[i] = acc.clamp(-limit, limit);
-            self.data.ctrl_mut()[self.index.actuator[i]] =
-                qd[i] + SERVO_INTEGRAL_GAIN_PER_S * self.servo_integral_rad[i];
+            let ctrl = qd[i] + SERVO_INTEGRAL_GAIN_PER_S * self.servo_integral_rad[i];
+            self.data.ctrl_mut()[self.index.actuator[i]] = self.index.servo(i, ctrl, qd_true[i]);
         }
         self.data.step();
     }

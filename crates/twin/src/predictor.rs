@@ -239,9 +239,9 @@ impl Predictor {
         solver: SolverChoice,
     ) -> Result<Self, TwinError> {
         crate::check_mujoco()?;
-        let model = MjModel::from_xml(scene)
+        let mut model = MjModel::from_xml(scene)
             .map_err(|e| TwinError::Model { source_name: scene.display().to_string(), message: e.to_string() })?;
-        let index = CellIndex::resolve(&model)?;
+        let index = CellIndex::resolve(&mut model)?;
         let substeps = crate::substeps(cfg.cbf.dt_s, model.ffi().opt.timestep)?;
         let ngeom = model.ffi().ngeom as usize;
         let geom_is_arm =
@@ -791,10 +791,12 @@ impl<'m> Worker<'m> {
                 }
                 window_start_error = out.task_error_m;
             }
-            for i in 0..6 {
-                self.data.ctrl_mut()[twin.index.actuator[i]] = out.qd_radps[i];
-            }
             for _ in 0..twin.substeps {
+                // The command as the plant applies it: within the servo's torque limit.
+                for i in 0..6 {
+                    let qvel = self.data.qvel()[twin.index.dof_adr[i]];
+                    self.data.ctrl_mut()[twin.index.actuator[i]] = twin.index.servo(i, out.qd_radps[i], qvel);
+                }
                 self.data.step();
                 for con in self.data.contact() {
                     let [g1, g2] = [con.geom[0] as usize, con.geom[1] as usize];

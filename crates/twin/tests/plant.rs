@@ -60,3 +60,56 @@ fn the_ideal_arm_needs_no_correction() {
     let drift = (0..6).map(|i| (q1[i] - q0[i]).abs()).fold(0.0, f64::max);
     assert!(drift < 1e-6, "the ideal plant drifted {drift:e} rad");
 }
+
+/// An arm stopped from speed (the robot's watchdog zeroing its command): every joint's
+/// reported velocity is what its position does, step after step, and the arm comes to
+/// rest at its torque limits. Before the servo limited its own command, a wrist whose
+/// torque saturated alternated between two velocities 0.2–0.4 rad/s apart on every
+/// 1 ms physics step while its position hardly moved. Six poses and speeds, the
+/// kill -9 ones among them.
+#[test]
+fn an_arm_stopped_from_speed_reports_the_velocity_its_position_has_and_comes_to_rest() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let cases: [([f64; 6], [f64; 6]); 6] = [
+        ([0.023, -1.877, 1.921, -1.553, -1.548, 0.0], [-0.006, 0.10, 0.38, 0.018, -0.33, 0.0]),
+        ([0.004, -1.896, 1.903, -1.567, -1.566, 0.0], [0.33, 0.32, 0.33, 0.32, 0.16, 0.0]),
+        (HOME_Q_RAD, [0.4, 0.4, 0.39, 0.24, 0.05, 0.0]),
+        (HOME_Q_RAD, [0.49, 0.49, 0.49, 0.49, 0.49, 0.49]),
+        (HOME_Q_RAD, [-0.49, 0.3, -0.49, 0.49, -0.49, 0.3]),
+        ([0.5, -1.2, 1.4, -2.0, -1.0, 0.7], [0.0, 0.0, 0.0, 0.8, -0.8, 1.0]),
+    ];
+    for (q0, qd) in cases {
+        let mut p =
+            Plant::from_scene_file(&root.join("models/mjcf/scene.xml"), PlantConfig::ideal(), q0).expect("plant");
+        for _ in 0..100 {
+            p.command(qd, 0.01);
+            p.step();
+        }
+        let dt = p.timestep_s();
+        let mut last_q = p.true_q();
+        let mut at_rest_after_s = None;
+        for k in 1..=150 {
+            p.command([0.0; 6], 0.0);
+            p.step();
+            let (q, v) = (p.true_q(), p.true_qd());
+            for i in (0..6).filter(|_| k > 3) {
+                let from_position = (q[i] - last_q[i]) / dt;
+                // After the first periods of braking (where the velocity changes within
+                // a period, which the position averages), the two agree.
+                assert!(
+                    (v[i] - from_position).abs() < 0.05,
+                    "from {qd:?}: joint {i} at {} ms reports {:.3} rad/s, its position moves at {from_position:.3}",
+                    2 * k,
+                    v[i]
+                );
+            }
+            last_q = q;
+            let speed = v.iter().map(|x| x.abs()).fold(0.0, f64::max);
+            if at_rest_after_s.is_none() && speed < 0.03 {
+                at_rest_after_s = Some(k as f64 * dt);
+            }
+        }
+        let rest = at_rest_after_s.unwrap_or_else(|| panic!("from {qd:?}: not at rest after 0.3 s: {:?}", p.true_qd()));
+        assert!(rest < 0.1, "from {qd:?}: at rest only after {rest} s");
+    }
+}

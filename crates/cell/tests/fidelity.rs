@@ -1,0 +1,34 @@
+//! The fidelity study (`hrc fidelity`) through the harness: the twin's verdicts against
+//! the controller executing on a mismatched plant, reproducible by seed.
+
+use std::path::PathBuf;
+
+use hrc_cell::fidelity::{FidelitySettings, run_fidelity, summarize};
+use hrc_config::CellConfig;
+
+#[test]
+fn the_twin_agrees_with_the_mismatched_plant_and_a_seed_reproduces_the_study() {
+    let cfg = CellConfig::default_cell().expect("config");
+    let scene = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/mjcf/scene.xml");
+    let settings = FidelitySettings { scenes: 10, seed: 2026, horizon_s: 5.0 };
+    let mut calls = 0;
+    let results = run_fidelity(&cfg, &scene, &settings, |done, r| {
+        calls += 1;
+        assert_eq!(done, r.len());
+    })
+    .expect("the study runs");
+    assert_eq!((calls, results.len()), (10, 10));
+    let s = summarize(&results);
+    eprintln!("{s:?}");
+    assert!(s.matched >= 9, "{} of 10 verdicts matched: {results:#?}", s.matched);
+    assert_eq!(s.confusion.iter().sum::<usize>(), 10);
+    // Scenes that the plant executed: reached within the horizon, clearance seen.
+    for r in results.iter().filter(|r| r.executed) {
+        assert!(r.executed_time_s.is_some_and(|t| t > 0.0 && t <= 5.0), "{r:?}");
+        assert!(r.executed_clearance_m.is_finite(), "{r:?}");
+    }
+    // Some of each kind, or the study says nothing.
+    assert!(results.iter().any(|r| r.predicted) && results.iter().any(|r| !r.predicted), "{results:#?}");
+    let again = run_fidelity(&cfg, &scene, &FidelitySettings { scenes: 3, ..settings }, |_, _| {}).expect("again");
+    assert_eq!(&again[..], &results[..3], "the same seed gives the same scenes and the same runs");
+}

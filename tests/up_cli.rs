@@ -1,0 +1,97 @@
+//! `hrc up`, `hrc voice` and `hrc operator` refuse what they cannot use, before anything
+//! starts, naming the flag or the cell file's field.
+
+use std::process::Command;
+
+fn hrc(args: &[&str]) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_hrc"))
+        .args(["--lcm-url", "memq://"])
+        .args(args)
+        .env_remove("HRC_KEY_FILE")
+        .output()
+        .expect("hrc runs");
+    (out.status.success(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+const GOOD: &str = "nodes = [\"bridge-ur\", \"bridge-natnet\", \"controller\", \"twin\", \"voice\"]\n\
+[robot]\nhost = \"127.0.0.1\"\n\
+[mocap]\nserver = \"127.0.0.1\"\nlocal = \"127.0.0.1\"\n\
+[voice]\nlisten = \"127.0.0.1:0\"\nspeech = \"none\"\n";
+
+#[test]
+fn a_cell_file_with_an_unknown_node_a_missing_address_or_a_bad_value_stops_start_up_with_the_field() {
+    let dir = std::env::temp_dir().join(format!("hrc-up-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    for (name, text, field) in [
+        (
+            "unknown-node",
+            GOOD.replace("\"voice\"]", "\"voice\", \"bridge-kuka\"]"),
+            "nodes[5]: unknown node \"bridge-kuka\"",
+        ),
+        ("no-robot", GOOD.replace("[robot]\nhost = \"127.0.0.1\"\n", ""), "robot: missing"),
+        ("empty-host", GOOD.replace("host = \"127.0.0.1\"", "host = \"\""), "robot.host"),
+        ("bad-port", GOOD.replace("host = \"127.0.0.1\"", "host = \"127.0.0.1\"\nrtde_port = 0"), "robot.rtde_port"),
+        (
+            "bad-transport",
+            GOOD.replace("local = \"127.0.0.1\"", "local = \"127.0.0.1\"\ntransport = \"tcp\""),
+            "mocap.transport",
+        ),
+        ("no-voice", GOOD.replace("[voice]\nlisten = \"127.0.0.1:0\"\nspeech = \"none\"\n", ""), "voice: missing"),
+        ("typo", GOOD.replace("[robot]", "[robot]\nhots = \"x\""), "hots"),
+    ] {
+        let path = dir.join(format!("{name}.toml"));
+        std::fs::write(&path, text).expect("write");
+        let (ok, err) = hrc(&["up", "--cell", path.to_str().expect("utf-8"), "--scripted"]);
+        assert!(!ok, "{name}: started");
+        assert!(err.contains(field), "{name}: {err}");
+    }
+    let (ok, err) = hrc(&["up", "--cell", "/nonexistent/cell.toml"]);
+    assert!(!ok && err.contains("/nonexistent/cell.toml"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn robot_and_mocap_flags_are_checked() {
+    let (ok, err) = hrc(&["up", "--robot", "kuka"]);
+    assert!(!ok && err.contains("expected sim or ur:HOST[:PORT]"), "{err}");
+    let (ok, err) = hrc(&["up", "--robot", "ur:10.0.0.2:port"]);
+    assert!(!ok && err.contains("bad port"), "{err}");
+    let (ok, err) = hrc(&["up", "--robot", "ur:10.0.0.2"]);
+    assert!(!ok && err.contains("needs a real capture system"), "{err}");
+    let (ok, err) = hrc(&["up", "--mocap", "natnet:motive.local"]);
+    assert!(!ok && err.contains("is not an IPv4 address"), "{err}");
+    let (ok, err) =
+        hrc(&["up", "--robot", "ur:10.0.0.2", "--mocap", "natnet:10.0.0.3", "--rtde-listen", "127.0.0.1:0"]);
+    assert!(!ok && err.contains("--rtde-listen"), "{err}");
+}
+
+#[test]
+fn voice_and_operator_refuse_what_they_cannot_use() {
+    let (ok, err) = hrc(&["voice", "--voice-listen", "127.0.0.1:0"]);
+    assert!(!ok && err.contains("--skill-id"), "{err}");
+    let (ok, err) = hrc(&["voice", "--voice-listen", "127.0.0.1:0", "--local-signer", "/nonexistent/signer"]);
+    assert!(!ok && err.contains("--local-signer /nonexistent/signer"), "{err}");
+    let (ok, err) = hrc(&["operator", "--endpoint", "https://127.0.0.1:8443/"]);
+    assert!(!ok && err.contains("plain HTTP"), "{err}");
+    let (ok, err) = hrc(&["operator", "--endpoint", "127.0.0.1:8080", "--signer", "/nonexistent/signer"]);
+    assert!(!ok && err.contains("--signer /nonexistent/signer"), "{err}");
+    let (ok, err) = hrc(&["operator", "--endpoint", "127.0.0.1:8080", "--timeout", "0"]);
+    assert!(!ok && err.contains("--timeout"), "{err}");
+}
+
+#[test]
+fn a_bus_that_leaves_the_host_needs_the_cell_key() {
+    let out = Command::new(env!("CARGO_BIN_EXE_hrc"))
+        .args(["--lcm-url", "udpm://239.255.76.67:17740?ttl=1", "twin"])
+        .env_remove("HRC_KEY_FILE")
+        .output()
+        .expect("hrc runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("ttl=1") && err.contains("--key"), "{err}");
+    let out = Command::new(env!("CARGO_BIN_EXE_hrc"))
+        .args(["--key", "/nonexistent/cell.key", "twin"])
+        .output()
+        .expect("hrc runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("/nonexistent/cell.key"), "{err}");
+}
