@@ -1,13 +1,13 @@
 //! `hrc log record|play|dump`: lcm-logger and lcm-logplayer of LCM 1.5.3, and a
-//! decoding summary of a log read through the Rust bus.
+//! decoding summary of a log read by the project's own reader (`hrc_bus::log`, which
+//! checks every length; a log is also checked before lcm-logplayer reads it).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::Command;
-use std::time::Duration;
 
 use anyhow::{Context, bail};
-use hrc_bus::{AnyOnChannel, Lcm, RecvError};
+use hrc_bus::{AnyOnChannel, Decodable, RecvError};
 use hrc_native::LcmInstall;
 
 #[derive(Debug, clap::Subcommand)]
@@ -69,6 +69,9 @@ pub fn run(lcm_url: Option<&str>, cmd: &LogCommand) -> anyhow::Result<()> {
             if !file.is_file() {
                 bail!("{} does not exist", file.display());
             }
+            let events = hrc_bus::log::validate(file)
+                .with_context(|| format!("{} is not a readable LCM log", file.display()))?;
+            eprintln!("{}: {events} events", file.display());
             let lcm = LcmInstall::locate()?;
             let mut c = Command::new(lcm.lcm_logplayer());
             c.arg(format!("--speed={speed}"));
@@ -112,27 +115,20 @@ impl std::fmt::Display for LogSummary {
     }
 }
 
-/// Reads `file` through the Rust bus (`file` provider) and decodes every message.
+/// Reads `file` with the project's log reader and decodes every message; a log that is
+/// not well formed is an error that names the byte where it goes wrong.
 pub fn dump(file: &std::path::Path) -> anyhow::Result<LogSummary> {
     if !file.is_file() {
         bail!("{} does not exist", file.display());
     }
-    let url = format!("file://{}?mode=r&speed=0", file.canonicalize()?.display());
-    let lcm = Lcm::new(Some(&url))?;
-    let sub = lcm.subscribe_as::<AnyOnChannel>(".*", 1 << 20)?;
     let mut summary = LogSummary::default();
-    loop {
-        let more = lcm.handle_timeout(Duration::from_millis(500)).unwrap_or(false);
-        while let Some(r) = sub.try_recv() {
-            match r {
-                Ok(m) => summary.channels.entry(m.channel).or_default().0 += 1,
-                Err(RecvError::Decode { channel, .. }) => summary.channels.entry(channel).or_default().1 += 1,
-                Err(RecvError::UnknownChannel(channel)) => summary.channels.entry(channel).or_default().1 += 1,
-                Err(e) => bail!("{e}"),
-            }
-        }
-        if !more {
-            break;
+    for event in hrc_bus::log::LogReader::open(file)? {
+        let event = event.with_context(|| format!("{} is not a readable LCM log", file.display()))?;
+        let counts = summary.channels.entry(event.channel.clone()).or_default();
+        match AnyOnChannel::decode_from(&event.channel, &event.data) {
+            Ok(_) => counts.0 += 1,
+            Err(RecvError::Decode { .. } | RecvError::UnknownChannel(_)) => counts.1 += 1,
+            Err(e) => bail!("{e}"),
         }
     }
     Ok(summary)

@@ -57,6 +57,7 @@ pub fn run(global: &Global, args: &StatusArgs) -> anyhow::Result<()> {
                     "streams": s.streams.iter().map(|st| json!({
                         "channel": st.channel, "direction": if st.output { "out" } else { "in" },
                         "rate_hz": st.rate_hz, "count": st.count,
+                        "refused": st.refused, "second_source": st.second_source,
                     })).collect::<Vec<_>>(),
                     "counters": s.counters.iter().map(|c| (c.name.clone(), json!(c.value))).collect::<serde_json::Map<_, _>>(),
                 })
@@ -89,8 +90,15 @@ pub fn run(global: &Global, args: &StatusArgs) -> anyhow::Result<()> {
             if s.detail.is_empty() { String::new() } else { format!(" — {}", s.detail) }
         );
         for st in &s.streams {
+            let mut dropped = String::new();
+            if st.refused > 0 {
+                dropped.push_str(&format!("  refused {}", st.refused));
+            }
+            if st.second_source > 0 {
+                dropped.push_str(&format!("  from a second source {}", st.second_source));
+            }
             println!(
-                "    {:<4} {:<28} {:>8.1} Hz  {:>10}",
+                "    {:<4} {:<28} {:>8.1} Hz  {:>10}{dropped}",
                 if st.output { "out" } else { "in" },
                 st.channel,
                 st.rate_hz,

@@ -48,6 +48,8 @@ struct Cell {
     script: u16,
     natnet: u16,
     voice: u16,
+    /// The cell key every process holds (`None`: a host-local bus without one).
+    key: Option<PathBuf>,
     procs: Vec<(String, Child)>,
 }
 
@@ -65,15 +67,40 @@ impl Cell {
             script: tcp_port(),
             natnet: udp_pair(),
             voice: tcp_port(),
+            key: None,
             procs: Vec::new(),
             dir,
         }
     }
 
+    /// Makes a cell key that every process of the cell holds from now on.
+    fn with_key(mut self) -> Cell {
+        let key = self.dir.join("cell.key");
+        let out = Command::new(env!("CARGO_BIN_EXE_hrc")).args(["key", "new"]).arg(&key).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        self.key = Some(key);
+        self
+    }
+
     fn hrc(&self) -> Command {
         let mut c = Command::new(env!("CARGO_BIN_EXE_hrc"));
         c.arg("--lcm-url").arg(&self.url);
+        match &self.key {
+            Some(k) => c.env("HRC_KEY_FILE", k),
+            None => c.env_remove("HRC_KEY_FILE"),
+        };
         c
+    }
+
+    /// The process id of `node`.
+    fn pid(&self, node: &str) -> u32 {
+        self.procs.iter().find(|(n, _)| n == node).unwrap_or_else(|| panic!("{node} runs")).1.id()
+    }
+
+    /// Sends `signal` (STOP, CONT) to `node`.
+    fn signal(&self, node: &str, signal: &str) {
+        let out = Command::new("kill").arg(format!("-{signal}")).arg(self.pid(node).to_string()).output().unwrap();
+        assert!(out.status.success(), "kill -{signal}: {}", String::from_utf8_lossy(&out.stderr));
     }
 
     /// The arguments of a node's command.
@@ -133,16 +160,22 @@ impl Cell {
                 "--speech",
                 "none",
             ]),
-            "operator" => s(&[
-                "operator",
-                "--endpoint",
-                &format!("http://127.0.0.1:{}/", self.voice),
-                "--signer",
-                &signer,
-                "--json",
-                "--timeout",
-                "240",
-            ]),
+            "operator" | "operator-reject" => {
+                let mut a = s(&[
+                    "operator",
+                    "--endpoint",
+                    &format!("http://127.0.0.1:{}/", self.voice),
+                    "--signer",
+                    &signer,
+                    "--json",
+                    "--timeout",
+                    "240",
+                ]);
+                if node == "operator-reject" {
+                    a.push("--reject".into());
+                }
+                a
+            }
             other => panic!("no node {other}"),
         }
     }
@@ -152,7 +185,7 @@ impl Cell {
     fn spawn(&mut self, node: &str) {
         let log =
             std::fs::OpenOptions::new().create(true).append(true).open(self.dir.join(format!("{node}.log"))).unwrap();
-        let stdout = if node == "operator" {
+        let stdout = if node.starts_with("operator") {
             Stdio::from(std::fs::File::create(self.dir.join("operator.json")).unwrap())
         } else {
             Stdio::from(log.try_clone().unwrap())
@@ -171,7 +204,7 @@ impl Cell {
 
     /// Waits for the operator to end and returns its JSON summary.
     fn operator_summary(&mut self, within: Duration) -> serde_json::Value {
-        let i = self.procs.iter().position(|(n, _)| n == "operator").expect("the operator runs");
+        let i = self.procs.iter().position(|(n, _)| n.starts_with("operator")).expect("the operator runs");
         let deadline = Instant::now() + within;
         loop {
             if let Some(status) = self.procs[i].1.try_wait().unwrap() {
@@ -196,7 +229,7 @@ impl Cell {
 
     fn logs(&self) -> String {
         let mut s = String::new();
-        for n in NODES.iter().chain(&["operator"]) {
+        for n in NODES.iter().chain(&["operator", "operator-reject"]) {
             let text = std::fs::read_to_string(self.dir.join(format!("{n}.log"))).unwrap_or_default();
             let tail: Vec<&str> = text.lines().rev().take(15).collect();
             s.push_str(&format!("--- {n}\n"));
@@ -318,7 +351,10 @@ impl Watch {
 }
 
 fn start(test: &str, lcm_port: u16) -> (Cell, Watch) {
-    let mut cell = Cell::new(test, lcm_port);
+    start_cell(Cell::new(test, lcm_port))
+}
+
+fn start_cell(mut cell: Cell) -> (Cell, Watch) {
     let mut watch = Watch::new(&cell.url);
     for n in NODES {
         cell.spawn(n);
@@ -675,4 +711,322 @@ fn hrc_up_runs_a_real_cell_from_a_cell_file() {
     );
     assert_eq!(summary["tasks_done"], 3, "{summary}");
     assert_eq!(summary["relaxations_accepted"], 1, "{summary}");
+}
+
+/// What a process without the cell key sends, as the attacker of the safety issue did
+/// with the official LCM bindings: at 500 Hz a mocap frame with the TurtleBot parked
+/// where it started, a command moving joint 1 at 1 rad/s; every 100 ms an operator "yes",
+/// "continue" or "stop". Runs until `stop`; returns how many of each it sent.
+fn forge(url: &str, stop: std::sync::Arc<std::sync::atomic::AtomicBool>) -> std::thread::JoinHandle<[u64; 3]> {
+    let lcm = Lcm::new(Some(url)).unwrap();
+    std::thread::spawn(move || {
+        let mut sent = [0u64; 3];
+        let parked =
+            hrc_control::mocap_frame(&[("turtlebot", [-1.05, 0.55, 0.096]), ("operator_hand", [-1.35, 0.9, 0.3])]);
+        let intents = ["AMAZON.YesIntent", "ContinueIntent", "AMAZON.StopIntent"];
+        let mut k = 0i64;
+        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+            k += 1;
+            let now = now_utime();
+            let frame = hrc::MocapFrame { utime: now, seq: 1_000_000 + k, ..parked.clone() };
+            lcm.publish(channels::MOCAP, &frame).unwrap();
+            let cmd = hrc::JointVelocityCommand {
+                utime: now,
+                seq: 1_000_000 + k,
+                valid_until_utime: now + 10_000,
+                qd_radps: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                accel_radps2: 40.0,
+                ..Default::default()
+            };
+            lcm.publish(channels::JOINT_VELOCITY_COMMAND, &cmd).unwrap();
+            sent[0] += 1;
+            sent[1] += 1;
+            if k % 50 == 0 {
+                let intent = intents[(k / 50) as usize % 3];
+                let req = hrc::OperatorRequest {
+                    utime: now,
+                    request_id: 7_000_000 + k,
+                    channel: "alexa".into(),
+                    session_id: "forged".into(),
+                    intent: intent.into(),
+                    ..Default::default()
+                };
+                lcm.publish(channels::OPERATOR_REQUEST, &req).unwrap();
+                sent[2] += 1;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        sent
+    })
+}
+
+/// The refusals a node reports for an input channel (its guard's drops, and those from
+/// a second source).
+fn refusals(w: &Watch, kind: NodeKind, channel: &str) -> (i64, i64) {
+    w.dir
+        .entries()
+        .iter()
+        .filter(|e| e.kind == Some(kind))
+        .flat_map(|e| e.status.streams.iter().filter(|s| !s.output && s.channel == channel))
+        .fold((0, 0), |(r, s), st| (r.max(st.refused), s.max(st.second_source)))
+}
+
+#[test]
+fn hostile_with_a_cell_key_forged_answers_commands_and_mocap_are_refused_and_nothing_moves_for_them() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let (mut cell, mut watch) = start_cell(Cell::new("hostile-forged", 17737).with_key());
+    // The operator refuses the relaxation; the forger says yes, continue and stop.
+    cell.spawn("operator-reject");
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let forger = forge(&cell.url, stop.clone());
+    // Until the job ends: how fast joint 1 moved while the decision layer held the arm
+    // (checking, proposing, waiting for an answer, blocked: the controller commands a
+    // hold), where a forged command that got through would show.
+    let mut fastest_joint1 = 0.0f64;
+    let mut held_states = 0;
+    let i = cell.procs.iter().position(|(n, _)| n == "operator-reject").unwrap();
+    let deadline = Instant::now() + Duration::from_secs(200);
+    while cell.procs[i].1.try_wait().unwrap().is_none() {
+        assert!(Instant::now() < deadline, "the job did not end; logs in {}:\n{}", cell.dir.display(), cell.logs());
+        let states = watch.pump();
+        let held = matches!(
+            watch.phase,
+            hrc::DecisionState::STATE_CHECK | hrc::DecisionState::STATE_PROPOSE | hrc::DecisionState::STATE_BLOCKED
+        );
+        if held {
+            for s in states {
+                held_states += 1;
+                fastest_joint1 = fastest_joint1.max(s.qd_radps[0].abs());
+            }
+        }
+    }
+    watch.until("the node statuses after the job", Duration::from_secs(2), |_| true);
+    let counts = [
+        ("controller, mocap", refusals(&watch, NodeKind::Controller, channels::MOCAP)),
+        ("twin, mocap", refusals(&watch, NodeKind::Twin, channels::MOCAP)),
+        ("UR bridge, commands", refusals(&watch, NodeKind::BridgeUr, channels::JOINT_VELOCITY_COMMAND)),
+        ("voice, operator requests", refusals(&watch, NodeKind::Voice, channels::OPERATOR_REQUEST)),
+    ];
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let sent = forger.join().unwrap();
+    let summary = cell.operator_summary(Duration::from_secs(5));
+    println!(
+        "forged {sent:?} (mocap, commands, operator requests); refused {counts:?}; joint 1 at most \
+         {fastest_joint1:.4} rad/s over {held_states} states while held; {summary}"
+    );
+    for (who, (refused, _)) in counts {
+        assert!(refused > 0, "{who}: nothing refused");
+    }
+    // No forged yes was taken: the relaxation the operator refused was not made, and the
+    // arm kept the TurtleBot's nominal clearance (less the controller's tolerance).
+    assert_eq!(summary["relaxations_accepted"], 0, "{summary}");
+    assert!(summary["relaxations_rejected"].as_i64().unwrap_or(0) >= 1, "{summary}");
+    let clearance = summary["min_clearance_m"]["turtlebot"].as_f64().unwrap();
+    assert!(clearance > 0.19, "clearance {clearance} m: a forged pose or yes moved the arm closer");
+    // The place the operator refused is not done; the others are.
+    assert_eq!(summary["tasks_done"], 2, "{summary}");
+    // Joint 1 never followed the forged 1 rad/s while the arm was held.
+    assert!(held_states > 500, "{held_states} states while held");
+    assert!(fastest_joint1 < 0.05, "joint 1 at {fastest_joint1} rad/s while the arm was held");
+}
+
+#[test]
+fn hostile_a_controller_stopped_for_a_second_computes_nothing_from_old_states() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let (mut cell, mut watch) = start("hostile-sigstop", 17738);
+    let lcm = Lcm::new(Some(&cell.url)).unwrap();
+    let commands = lcm.subscribe::<hrc::JointVelocityCommand>(channels::JOINT_VELOCITY_COMMAND, 1 << 16).unwrap();
+    let _dispatch = lcm.spawn_dispatcher();
+    cell.spawn("operator");
+    watch.until("a motion", Duration::from_secs(60), Watch::executing);
+    // Every state's stamp by its seq, from before the stop on.
+    let mut stamps = std::collections::HashMap::new();
+    for s in watch.pump() {
+        stamps.insert(s.seq, s.utime);
+    }
+    while commands.try_recv().is_some() {}
+    cell.signal("controller", "STOP");
+    let stopped = now_utime();
+    let until = Instant::now() + Duration::from_secs(1);
+    while Instant::now() < until {
+        for s in watch.pump() {
+            stamps.insert(s.seq, s.utime);
+        }
+    }
+    cell.signal("controller", "CONT");
+    // Four seconds after: each tracking command's state, and how old it was.
+    let (mut tracking, mut from_old, mut oldest_us) = (0, 0, 0i64);
+    let until = Instant::now() + Duration::from_secs(4);
+    while Instant::now() < until {
+        for s in watch.pump() {
+            stamps.insert(s.seq, s.utime);
+        }
+        while let Some(Ok(c)) = commands.try_recv() {
+            let c = c.msg;
+            if c.utime < stopped || c.reason != hrc::JointVelocityCommand::REASON_TRACKING {
+                continue;
+            }
+            tracking += 1;
+            let age = c.utime - stamps.get(&c.state_seq).copied().unwrap_or(i64::MIN / 2);
+            oldest_us = oldest_us.max(age);
+            // The watchdog's 3 periods (6 ms) and the delivery of the state.
+            if age > 8_000 {
+                from_old += 1;
+            }
+        }
+    }
+    println!(
+        "after SIGSTOP/SIGCONT of the controller: {tracking} tracking commands, {from_old} from a state older than 8 ms \
+         (oldest {:.1} ms)",
+        oldest_us as f64 * 1e-3
+    );
+    assert!(tracking > 100, "the controller runs again");
+    assert_eq!(from_old, 0, "commands computed from old states");
+    // The job goes on: the stalled motion was dropped, checked again and issued again.
+    let summary = cell.operator_summary(Duration::from_secs(200));
+    println!("after the stall: {summary}");
+    assert_eq!(summary["tasks_done"], 3, "{summary}");
+}
+
+#[test]
+fn hostile_a_restarted_robot_does_not_resume_the_old_motion_unchecked() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let (mut cell, mut watch) = start("hostile-robot-restart", 17739);
+    let lcm = Lcm::new(Some(&cell.url)).unwrap();
+    let checks = lcm.subscribe::<hrc::PredictionRequest>(channels::PREDICTION_REQUEST, 1024).unwrap();
+    let said = lcm.subscribe::<hrc::RobotUtterance>(channels::ROBOT_UTTERANCE, 1024).unwrap();
+    let _dispatch = lcm.spawn_dispatcher();
+    cell.spawn("operator");
+    watch.until("a checked motion", Duration::from_secs(60), |w| {
+        w.executing() && w.phase == hrc::DecisionState::STATE_EXECUTE
+    });
+    let before: Vec<i64> =
+        std::iter::from_fn(|| watch.tasks.try_recv()).filter_map(Result::ok).map(|t| t.msg.task_id).collect();
+    let last_motion = before.last().copied().unwrap_or(0);
+    while checks.try_recv().is_some() {}
+    // The robot (its simulation, behind the RTDE bridge) restarts.
+    cell.kill9("sim");
+    cell.spawn("sim");
+    // Back when the bridge forwards the new robot's states (its controller time starts
+    // again).
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !watch.pump().iter().any(|s| s.controller_time_s < 5.0) {
+        assert!(
+            Instant::now() < deadline,
+            "the robot did not come back; logs in {}:
+{}",
+            cell.dir.display(),
+            cell.logs()
+        );
+    }
+    // The first motion after the restart is a new task, after a new check.
+    let mut checked_after = false;
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let resumed = loop {
+        assert!(
+            Instant::now() < deadline,
+            "no motion after the restart; logs in {}:\n{}",
+            cell.dir.display(),
+            cell.logs()
+        );
+        watch.pump();
+        if checks.try_recv().is_some() {
+            checked_after = true;
+        }
+        if let Some(Ok(t)) = watch.tasks.try_recv()
+            && t.msg.kind == hrc::ActiveTask::KIND_POSITION
+            && t.msg.task_id != last_motion
+        {
+            break t.msg;
+        }
+    };
+    assert!(checked_after, "task {} moved without a new check", resumed.task_id);
+    let summary = cell.operator_summary(Duration::from_secs(200));
+    println!("after a robot restart: {summary}");
+    assert_eq!(summary["tasks_done"], 3, "{summary}");
+    let said: Vec<String> = std::iter::from_fn(|| said.try_recv()).filter_map(Result::ok).map(|u| u.msg.text).collect();
+    println!("the robot said: {said:#?}");
+    assert!(
+        said.iter().any(|t| t.contains("restarted") || t.contains("missing")),
+        "the robot said why it held: {said:#?}"
+    );
+}
+
+#[test]
+fn hostile_without_a_key_a_forger_copying_the_controllers_id_stops_the_arm() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let (mut cell, mut watch) = start("hostile-spoofed", 17740);
+    cell.spawn("operator");
+    watch.until("a motion", Duration::from_secs(60), Watch::executing);
+    let controller = watch
+        .dir
+        .entries()
+        .iter()
+        .find(|e| e.kind == Some(NodeKind::Controller))
+        .map(|e| e.status.instance_id)
+        .expect("the controller's id");
+    // On a bus without a key anyone on the host can publish; this forger also copies the
+    // controller's sender id, with sequence numbers far ahead of its own.
+    let lcm = Lcm::new(Some(&cell.url)).unwrap();
+    let parked = hrc_control::mocap_frame(&[("turtlebot", [-1.05, 0.55, 0.096]), ("operator_hand", [-1.35, 0.9, 0.3])]);
+    let t0 = now_utime();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let forger = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let mut k = 0i64;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                k += 1;
+                let now = now_utime();
+                let cmd = hrc::JointVelocityCommand {
+                    utime: now,
+                    seq: k,
+                    valid_until_utime: now + 10_000,
+                    qd_radps: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    accel_radps2: 40.0,
+                    auth: hrc::Auth { sender_id: controller, sender_seq: 1_000_000_000 + k, ..Default::default() },
+                    ..Default::default()
+                };
+                lcm.publish(channels::JOINT_VELOCITY_COMMAND, &cmd).unwrap();
+                // And a second mocap source, the TurtleBot parked where it started.
+                let frame = hrc::MocapFrame { utime: now, seq: k, ..parked.clone() };
+                lcm.publish(channels::MOCAP, &frame).unwrap();
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        })
+    };
+    // The arm stops: the robot side refuses every command under the shared id, and the
+    // robot's own watchdog stops the arm.
+    let (mut stopped_ms, mut fastest_joint1) = (None, 0.0f64);
+    let deadline = Instant::now() + Duration::from_secs(3);
+    while stopped_ms.is_none() && Instant::now() < deadline {
+        for s in watch.pump().into_iter().filter(|s| s.utime > t0) {
+            fastest_joint1 = fastest_joint1.max(s.qd_radps[0].abs());
+            if s.qd_radps.iter().all(|v| v.abs() < 0.02) {
+                stopped_ms = Some((s.utime - t0) as f64 * 1e-3);
+                break;
+            }
+        }
+    }
+    let refused = {
+        watch.until("the UR bridge reports the refusals", Duration::from_secs(3), |w| {
+            refusals(w, NodeKind::BridgeUr, channels::JOINT_VELOCITY_COMMAND).0 > 0
+        });
+        refusals(&watch, NodeKind::BridgeUr, channels::JOINT_VELOCITY_COMMAND).0
+    };
+    // The second mocap source is refused by the controller and the twin alike.
+    watch.until("the second mocap source reported", Duration::from_secs(3), |w| {
+        refusals(w, NodeKind::Controller, channels::MOCAP).1 > 0 && refusals(w, NodeKind::Twin, channels::MOCAP).1 > 0
+    });
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    forger.join().unwrap();
+    let stopped_ms =
+        stopped_ms.unwrap_or_else(|| panic!("the arm did not stop; logs in {}:\n{}", cell.dir.display(), cell.logs()));
+    println!(
+        "a forger under the controller's id: the arm at rest {stopped_ms:.0} ms after its first command; joint 1 at \
+         most {fastest_joint1:.3} rad/s; the UR bridge refused {refused} commands"
+    );
+    // The three interleaved commands it takes to see the shared id, the robot program's
+    // watchdog (20 ms) and its deceleration from the speed of the motion.
+    assert!(stopped_ms < 200.0, "at rest only after {stopped_ms} ms");
 }

@@ -224,6 +224,18 @@ fn lcm_logger_log_reads_back_through_the_rust_bus_and_replays() {
     assert_eq!(sub.stats().undecodable, 1);
     assert_eq!(std::iter::from_fn(|| results.try_recv()).filter(|r| r.is_ok()).count(), 50);
 
+    // The project's own reader reads lcm-logger's file the same.
+    let events: Vec<hrc_bus::log::LogEvent> =
+        hrc_bus::log::LogReader::open(&log).expect("open").map(|e| e.expect("a well-formed event")).collect();
+    let own: Vec<hrc::Ur10eState> = events
+        .iter()
+        .filter(|e| e.channel == channels::UR10E_STATE)
+        .filter_map(|e| hrc::Ur10eState::decode(&e.data).ok())
+        .collect();
+    assert_eq!(own, states, "every state, in order, from the project's log reader");
+    assert_eq!(hrc_bus::log::validate(&log).expect("valid"), events.len() as u64);
+    assert!(events.windows(2).all(|w| w[1].event_number == w[0].event_number + 1 && w[1].utime >= w[0].utime));
+
     // `hrc log dump` agrees.
     let dump = Command::new(env!("CARGO_BIN_EXE_hrc")).args(["log", "dump"]).arg(&log).output().expect("hrc runs");
     assert!(dump.status.success(), "{}", String::from_utf8_lossy(&dump.stderr));

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use hrc_bus::now_utime;
 use hrc_msgs::{channels, hrc};
-use hrc_node::{Direction, NodeContext, SOURCE_SWITCH_US};
+use hrc_node::{Direction, NodeContext};
 use hrc_rtde::Value;
 use hrc_rtde::client::{ClientError, DataPackage, Received, RtdeClient};
 use hrc_rtde::script::{self, ScriptConfig, command, status};
@@ -281,17 +281,12 @@ struct Bus<'a> {
 
 /// Runs the bridge until the context's shutdown. Commands are followed from one
 /// controller at a time (a second one's are refused and reported); another is followed
-/// after the first has been silent for [`SOURCE_SWITCH_US`].
+/// after the first has been silent for [`hrc_node::SOURCE_SWITCH_US`].
 pub fn run(ctx: &NodeContext, cfg: &UrBridgeConfig) -> Result<UrBridgeStats, BridgeError> {
     let lcm = &ctx.lcm;
     let bus = |e: hrc_bus::BusError| BridgeError(format!("bus: {e}"));
-    let commands = lcm
-        .subscribe_guarded::<hrc::JointVelocityCommand>(
-            channels::JOINT_VELOCITY_COMMAND,
-            64,
-            ctx.guard().one_source(SOURCE_SWITCH_US),
-        )
-        .map_err(bus)?;
+    let commands =
+        ctx.subscribe_one_source::<hrc::JointVelocityCommand>(channels::JOINT_VELOCITY_COMMAND, 64).map_err(bus)?;
     let h = &ctx.health;
     let io = Bus {
         ctx,
@@ -497,6 +492,7 @@ fn session(
                 node.recovered();
             }
         }
+        node.guarded(io.in_cmd, commands.guard_stats());
         if let Some(g) = commands.guard_stats()
             && g.second_source > reported_second
         {

@@ -279,6 +279,11 @@ pub enum Refusal {
     Replay,
     /// The message's time is further from the receiver's clock than allowed.
     Stale,
+    /// Two sources send under the followed sender's id (its sequence keeps going back).
+    Spoofed {
+        /// The sender id they share.
+        sender: i64,
+    },
     /// Another sender is followed on this one-source stream.
     SecondSource {
         /// The sender refused.
@@ -298,6 +303,7 @@ impl std::fmt::Display for Refusal {
             Refusal::SecondSource { sender, followed } => {
                 write!(f, "a second source ({sender:x}) while {followed:x} is followed")
             }
+            Refusal::Spoofed { sender } => write!(f, "two sources send as {sender:x}"),
         }
     }
 }
@@ -317,6 +323,9 @@ pub struct GuardStats {
     pub stale: u64,
     /// Dropped as from a second source.
     pub second_source: u64,
+    /// Dropped because two sources share the followed sender id (its sequence number
+    /// went back again and again: a spoofed id).
+    pub spoofed: u64,
     /// The last second source refused (0: none).
     pub last_second_source: i64,
     /// The sender followed (one-source streams; 0: none yet).
@@ -339,8 +348,20 @@ pub struct Guard {
     /// (sender, last sequence, last utime).
     senders: Vec<(i64, i64, i64)>,
     followed: Option<(i64, i64)>,
+    /// The followed sender's sequence went back: (times in the window, window start µs).
+    backwards: (u32, i64),
+    /// Everything of the followed sender is refused until then, µs (a spoofed id).
+    spoofed_until: i64,
     stats: GuardStats,
 }
+
+/// On a one-source stream, this many sequence numbers going back within
+/// [`SPOOF_WINDOW_US`] mean two sources share one sender id.
+const SPOOF_BACKWARDS: u32 = 3;
+/// See [`SPOOF_BACKWARDS`], µs.
+const SPOOF_WINDOW_US: i64 = 100_000;
+/// A spoofed sender id is refused for this long after it was last seen going back, µs.
+const SPOOF_HOLD_US: i64 = 1_000_000;
 
 impl Guard {
     /// A guard that takes every message that carries `auth_t`; with `key`, only messages
@@ -352,6 +373,8 @@ impl Guard {
             max_skew_us: None,
             senders: Vec::with_capacity(MAX_SENDERS),
             followed: None,
+            backwards: (0, i64::MIN),
+            spoofed_until: i64::MIN,
             stats: GuardStats::default(),
         }
     }
@@ -394,6 +417,7 @@ impl Guard {
                 self.stats.second_source += 1;
                 self.stats.last_second_source = sender;
             }
+            Err(Refusal::Spoofed { .. }) => self.stats.spoofed += 1,
         }
         r
     }
@@ -429,6 +453,27 @@ impl Guard {
             return Err(Refusal::Replay);
         }
         if let Some(switch_us) = self.one_source_switch_us {
+            // Two sources with one id (a forger copying the followed sender's id, with
+            // or without a key to sign): its sequence goes back again and again. Then
+            // nothing of that id is taken, and the robot's own watchdog stops the arm.
+            if self.followed.is_some_and(|(f, _)| f == sender)
+                && let Some(i) = known
+                && seq < self.senders[i].1
+            {
+                let (n, from) = self.backwards;
+                self.backwards = if utime.saturating_sub(from) > SPOOF_WINDOW_US { (1, utime) } else { (n + 1, from) };
+                if self.backwards.0 >= SPOOF_BACKWARDS {
+                    self.spoofed_until = utime.saturating_add(SPOOF_HOLD_US);
+                }
+            }
+            if self.followed.is_some_and(|(f, _)| f == sender) && utime < self.spoofed_until {
+                // The sequence is compared with the message before, so that the real
+                // sender alone, rising again, is taken once the hold is over.
+                if let Some(i) = known {
+                    self.senders[i].1 = seq;
+                }
+                return Err(Refusal::Spoofed { sender });
+            }
             match self.followed {
                 Some((f, last)) if f != sender => {
                     if utime - last <= switch_us {
@@ -561,5 +606,41 @@ mod tests {
             assert!(matches!(CellKey::read(&path), Err(KeyError::Permissions { .. })));
         }
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn two_sources_under_one_sender_id_are_both_refused_for_a_second() {
+        // Without a key (a host-local bus), a forger copies the controller's sender id and
+        // sends higher sequence numbers.
+        let (controller, forger) = (Signer::new(5, None), Signer::new(5, None));
+        for _ in 0..1_000_000 {
+            // The forger's own counter starts far ahead.
+            forger.seqs[1].fetch_add(1, Ordering::Relaxed);
+        }
+        let ch = channels::JOINT_VELOCITY_COMMAND;
+        let mut guard = Guard::new(None).one_source(300_000);
+        let mut t = 1_000_000;
+        for _ in 0..50 {
+            t += 2_000;
+            assert!(guard.check(ch, &encoded(&controller, t), t).is_ok());
+        }
+        let mut taken_after = Vec::new();
+        for k in 0..100 {
+            t += 1_000;
+            let who = if k % 2 == 0 { &forger } else { &controller };
+            taken_after.push(guard.check(ch, &encoded(who, t), t).is_ok());
+        }
+        // A few interleaved messages get through, then neither does.
+        let last_taken = taken_after.iter().rposition(|ok| *ok).expect("some");
+        assert!(last_taken < 8, "taken up to message {last_taken}");
+        assert!(guard.stats().spoofed >= 90, "{:?}", guard.stats());
+        assert_eq!(guard.check(ch, &encoded(&controller, t + 1_000), t + 1_000), Err(Refusal::Spoofed { sender: 5 }));
+        // The controller alone: refused for a second after the last sequence went back,
+        // then taken again.
+        t += SPOOF_HOLD_US / 2;
+        assert!(guard.check(ch, &encoded(&controller, t), t).is_err(), "within the hold");
+        t += SPOOF_HOLD_US / 2 + 10_000;
+        assert!(guard.check(ch, &encoded(&controller, t), t).is_ok(), "{:?}", guard.stats());
+        assert!(Refusal::Spoofed { sender: 5 }.to_string().contains("two sources"));
     }
 }

@@ -28,6 +28,7 @@
 
 pub mod auth;
 mod ffi;
+pub mod log;
 
 use std::cell::RefCell;
 use std::collections::VecDeque;
@@ -74,6 +75,9 @@ pub enum BusError {
     },
     /// liblcm's handle call failed (for a `file` provider in read mode: the log ended).
     Handle,
+    /// The log of a `file://` provider is not well formed (checked before liblcm reads
+    /// it; see [`log`]).
+    Log(log::LogError),
 }
 
 impl std::fmt::Display for BusError {
@@ -90,11 +94,19 @@ impl std::fmt::Display for BusError {
             BusError::Publish { channel } => write!(f, "liblcm failed to publish on {channel}"),
             BusError::Subscribe { channel } => write!(f, "liblcm refused to subscribe to {channel}"),
             BusError::Handle => write!(f, "liblcm's handle call failed (end of log, or the provider failed)"),
+            BusError::Log(e) => write!(f, "the log cannot be read: {e}"),
         }
     }
 }
 
-impl std::error::Error for BusError {}
+impl std::error::Error for BusError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            BusError::Log(e) => Some(e),
+            _ => None,
+        }
+    }
+}
 
 /// A message as it came off the bus, before decoding.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -256,7 +268,14 @@ thread_local! {
 impl Lcm {
     /// Creates an instance for a provider URL; `None` is liblcm's default (which honours
     /// the `LCM_DEFAULT_URL` environment variable).
+    ///
+    /// A `file://` URL that reads (given, or in `LCM_DEFAULT_URL`) has its whole log
+    /// checked first ([`log::validate`]): liblcm's reader trusts the log's length fields.
     pub fn new(url: Option<&str>) -> Result<Lcm, BusError> {
+        let effective = url.map(str::to_owned).or_else(|| std::env::var("LCM_DEFAULT_URL").ok());
+        if let Some(path) = effective.as_deref().and_then(log::file_url_log) {
+            log::validate(&path).map_err(BusError::Log)?;
+        }
         let c_url = url.map(|u| CString::new(u).map_err(|_| BusError::Nul(u.to_owned()))).transpose()?;
         // SAFETY: a NULL or valid NUL-terminated provider string.
         let ptr = unsafe { ffi::lcm_create(c_url.as_ref().map_or(std::ptr::null(), |c| c.as_ptr())) };

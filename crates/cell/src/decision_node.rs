@@ -72,6 +72,10 @@ pub struct DecisionNode {
     waiting_checks: Vec<(i64, hrc::PredictionRequest)>,
     /// Motions sent while no controller was seen, with their deadline, µs.
     waiting_moves: Vec<(i64, i64)>,
+    /// The task whose fault (a robot stop, a tracking fault) was passed on.
+    fault_for: i64,
+    /// The controller whose statuses are followed (its sender id; 0: none yet).
+    status_sender: i64,
 }
 
 /// What a check needs on the bus.
@@ -105,6 +109,8 @@ impl DecisionNode {
             require_nodes: false,
             waiting_checks: Vec::new(),
             waiting_moves: Vec::new(),
+            fault_for: 0,
+            status_sender: 0,
         }
     }
 
@@ -177,6 +183,45 @@ impl DecisionNode {
     /// A control status (500 Hz): passed on when something changed for the task in force.
     pub fn on_status(&mut self, msg: &hrc::ControlStatus, now: i64) -> Vec<Outgoing> {
         let expected = self.last_task.as_ref().map_or(0, |t| t.task_id);
+        let failing = hrc::ControlStatus::FLAG_TRACKING_FAULT | hrc::ControlStatus::FLAG_ROBOT_STOPPED;
+        let moving = self
+            .last_task
+            .as_ref()
+            .is_some_and(|t| t.kind == hrc::ActiveTask::KIND_POSITION || t.kind == hrc::ActiveTask::KIND_HOME);
+        let sender = msg.auth.sender_id;
+        let switched = self.status_sender != 0 && sender != self.status_sender;
+        self.status_sender = sender;
+        if switched && moving && self.task_seen && msg.utime > self.sent_utime() {
+            // Another controller took over (the first one died): what it did with the
+            // motion so far is not known here, so the motion is held and issued again.
+            self.task_seen = false;
+            let fb = ControlFeedback {
+                task_id: expected,
+                reached: false,
+                stalled: false,
+                rejected: None,
+                fault: Some(Fault::Interrupted("Another controller took over my move.".into())),
+            };
+            return self.feed(Event::Control(fb), now);
+        }
+        if moving && msg.task_id == expected && msg.flags & failing != 0 && self.fault_for != expected {
+            // The robot stopped itself (a contact) or the arm did not follow: the task
+            // failed, whatever the arm's position says.
+            self.fault_for = expected;
+            self.task_seen = true;
+            let fb = ControlFeedback {
+                task_id: expected,
+                reached: false,
+                stalled: false,
+                rejected: None,
+                fault: Some(Fault::Contact(sentence(&msg.message))),
+            };
+            return self.feed(Event::Control(fb), now);
+        }
+        if msg.task_id == expected && self.fault_for == expected && expected != 0 {
+            // Its fault was told; nothing else of it counts (not a reach).
+            return Vec::new();
+        }
         if msg.task_id == expected {
             self.task_seen = true;
             self.rejected_for = 0;
@@ -383,6 +428,7 @@ impl DecisionNode {
         self.last_task = Some(t.clone());
         self.task_seen = false;
         self.rejected_for = 0;
+        self.fault_for = 0;
         Outgoing::Task(t)
     }
 
@@ -489,8 +535,10 @@ pub fn run_decision(
 ) -> Result<(), BusError> {
     let lcm = &ctx.lcm;
     let requests = lcm.subscribe_guarded::<hrc::OperatorRequest>(channels::OPERATOR_REQUEST, 256, ctx.guard())?;
-    let results = lcm.subscribe_guarded::<hrc::PredictionResult>(channels::PREDICTION_RESULT, 64, ctx.guard())?;
-    let statuses = lcm.subscribe_guarded::<hrc::ControlStatus>(channels::CONTROL_STATUS, 1024, ctx.guard())?;
+    // Requests come from every operator channel (the skill, the text channel); the
+    // answers of one twin and the statuses of one controller are followed.
+    let results = ctx.subscribe_one_source::<hrc::PredictionResult>(channels::PREDICTION_RESULT, 64)?;
+    let statuses = ctx.subscribe_one_source::<hrc::ControlStatus>(channels::CONTROL_STATUS, 1024)?;
     let nodes = lcm.subscribe::<hrc::NodeStatus>(channels::NODE_STATUS, 256)?;
     let h = &ctx.health;
     let (in_req, in_result, in_status) = (
@@ -512,6 +560,9 @@ pub fn run_decision(
         let first = requests.recv_timeout(Duration::from_millis(10))?;
         let now = now_utime();
         h.beat(now);
+        h.guarded(in_req, requests.guard_stats());
+        h.guarded(in_result, results.guard_stats());
+        h.guarded(in_status, statuses.guard_stats());
         while let Some(Ok(s)) = nodes.try_recv() {
             node.on_node_status(&s.msg, now);
         }
@@ -564,4 +615,21 @@ pub fn run_decision(
         }
     }
     Ok(())
+}
+
+/// A controller's message as a sentence: capitalised, with a full stop.
+fn sentence(message: &str) -> String {
+    let m = message.trim();
+    let mut out = String::with_capacity(m.len() + 1);
+    let mut chars = m.chars();
+    if let Some(c) = chars.next() {
+        out.extend(c.to_uppercase());
+        out.push_str(chars.as_str());
+    } else {
+        out.push_str("The robot stopped");
+    }
+    if !out.ends_with('.') {
+        out.push('.');
+    }
+    out
 }

@@ -28,7 +28,7 @@ use hrc_config::{CellConfig, Clock, SolverChoice};
 use hrc_decision::{Mode, Phase};
 use hrc_msgs::{channels, hrc};
 use hrc_node::{NodeKind, Shutdown};
-use hrc_sim::{Pace, ScenePlan, SimNodeConfig};
+use hrc_sim::{Pace, ScenePlan};
 use hrc_twin::{Plant, PlantConfig};
 
 use crate::DecisionNode;
@@ -427,17 +427,7 @@ pub fn run_once(
     c.add(controller(cfg, SolverChoice::ActiveSet, Clock::State)?);
     c.add(nodes::Twin { predictor, clock: Clock::State });
     c.add(nodes::Voice { decision: None, endpoint: EndpointConfig::new(Some(verifier)), listener, sink: None });
-    let mut sim = Sim::new(
-        plant,
-        SimNodeConfig {
-            pace: Pace::Simulated { t0_utime: T0 },
-            mocap_hz: 120.0,
-            robot_on_bus: true,
-            mocap_on_bus: true,
-            duration_s: Some(timeout_s),
-            command_timeout: Duration::from_secs(5),
-        },
-    );
+    let mut sim = Sim::new(plant, nodes::sim_config(Pace::Simulated { t0_utime: T0 }, Some(timeout_s)));
     let hook = conductor.clone();
     sim.hook = Some(Box::new(move |plant| hook.lock().unwrap_or_else(PoisonError::into_inner).step(plant)));
     c.add(sim);

@@ -10,13 +10,12 @@
 
 use std::path::Path;
 use std::sync::{Arc, Mutex, PoisonError};
-use std::time::Duration;
 
 use hrc_bus::Lcm;
 use hrc_config::{CellConfig, Clock, HOME_Q_RAD, SolverChoice, ur10e_model};
 use hrc_msgs::{channels, hrc};
 use hrc_node::Shutdown;
-use hrc_sim::{Pace, SimNodeConfig};
+use hrc_sim::Pace;
 use hrc_twin::predictor::{BodyState, PredictionSpec, Predictor, Snapshot};
 use hrc_twin::{Plant, PlantConfig};
 
@@ -180,17 +179,7 @@ fn execute(
     let mut ctl = controller(cfg, SolverChoice::ActiveSet, Clock::State)?;
     ctl.node.on_task(&hrc_control::position_task(1, goal, 0.01, 1.0)).map_err(|e| CellError::setup("task", e))?;
     let seen = Arc::new(Mutex::new(Execution { clearance_m: f64::INFINITY, ..Execution::default() }));
-    let mut sim = Sim::new(
-        plant,
-        SimNodeConfig {
-            pace: Pace::Simulated { t0_utime: T0 },
-            mocap_hz: 120.0,
-            robot_on_bus: true,
-            mocap_on_bus: true,
-            duration_s: Some(horizon_s),
-            command_timeout: Duration::from_secs(5),
-        },
-    );
+    let mut sim = Sim::new(plant, crate::nodes::sim_config(Pace::Simulated { t0_utime: T0 }, Some(horizon_s)));
     let (hook_seen, stop) = (seen.clone(), shutdown.clone());
     sim.hook = Some(Box::new(move |p: &mut Plant| {
         let mut e = hook_seen.lock().unwrap_or_else(PoisonError::into_inner);

@@ -423,14 +423,13 @@ impl Node for NatNetBridge {
     }
 }
 
-/// Pacing of a simulated robot for a cell on the wall clock or in lockstep.
+/// The simulated robot of a cell, on the bus with its mocap, at `pace`. Off the wall
+/// clock it waits for each command: 100 ms in lockstep, 5 s on simulated time (a run
+/// of the experiment or the fidelity study, where nothing else paces the machine).
 pub fn sim_config(pace: Pace, duration_s: Option<f64>) -> SimNodeConfig {
-    SimNodeConfig {
-        pace,
-        mocap_hz: 120.0,
-        robot_on_bus: true,
-        mocap_on_bus: true,
-        duration_s,
-        command_timeout: Duration::from_millis(100),
-    }
+    let command_timeout = match pace {
+        Pace::Simulated { .. } => Duration::from_secs(5),
+        Pace::RealTime | Pace::Lockstep => Duration::from_millis(100),
+    };
+    SimNodeConfig { pace, mocap_hz: 120.0, robot_on_bus: true, mocap_on_bus: true, duration_s, command_timeout }
 }

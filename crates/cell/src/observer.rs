@@ -80,7 +80,7 @@ impl BusObserver {
     pub fn new(cfg: &CellConfig) -> Result<BusObserver, NodeFailure> {
         let n = cfg.tracked_bodies().count();
         Ok(BusObserver {
-            bodies: cfg.tracked_bodies().map(BodyTracker::new).collect(),
+            bodies: BodyTracker::for_cell(cfg),
             clearances: Clearances::new(hrc_config::ur10e_model()?),
             obstacles: Vec::with_capacity(n),
             distances: Vec::with_capacity(n),

@@ -138,10 +138,14 @@ fn a_blocked_place_is_explained_proposed_accepted_and_done_within_the_relaxed_li
     assert_eq!(status, 200);
     assert!(text.contains("place part 1") && text.contains("that way"), "{text}");
     assert!(!open, "a plain confirmation ends the session");
-    // The relaxed task as commanded.
+    // The relaxed task as commanded (published with the reply; it may be dispatched a
+    // moment after the reply arrived).
     let mut relaxed = None;
-    while let Some(Ok(t)) = tasks.try_recv() {
-        if t.msg.limits.iter().any(|l| l.relaxed && l.name == "clearance:turtlebot") {
+    let deadline = Instant::now() + Duration::from_secs(2);
+    while relaxed.is_none() && Instant::now() < deadline {
+        if let Ok(Some(Ok(t))) = tasks.recv_timeout(Duration::from_millis(50))
+            && t.msg.limits.iter().any(|l| l.relaxed && l.name == "clearance:turtlebot")
+        {
             relaxed = Some(t.msg);
         }
     }

@@ -2,12 +2,21 @@
 //! deadline), request verification on the raw bytes, the envelope turned into an
 //! operator request on the bus, and the decision layer's reply spoken back within
 //! Alexa's 8 s. A connection cap and graceful shutdown as in mini-redis.
+//!
+//! The endpoint faces the internet, and "Alexa, stop" is an ordinary request: a client
+//! that opens connections and sends nothing must not lock the operator out. So the cap
+//! is not a queue. Every connection is accepted; when the cap (or the per-client cap)
+//! is reached, the connection that has been idle longest (no request in flight) is
+//! closed to make room, and an idle connection is closed after `idle_timeout` anyway.
+//! A request in flight is never cut: only when every connection is busy does a new one
+//! wait for a free place.
 
+use std::collections::HashMap;
 use std::convert::Infallible;
 use std::future::Future;
-use std::net::SocketAddr;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::net::{IpAddr, SocketAddr};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant, SystemTime};
 
 use hrc_alexa_verify::Verifier;
@@ -18,7 +27,7 @@ use hyper::service::service_fn;
 use hyper_util::rt::{TokioIo, TokioTimer};
 use serde_json::Value;
 use tokio::net::TcpListener;
-use tokio::sync::{Semaphore, watch};
+use tokio::sync::{Notify, Semaphore, watch};
 
 use crate::alexa::{self, AlexaRequest, RequestKind};
 use crate::gateway::{Ask, BusGateway};
@@ -35,8 +44,12 @@ pub struct EndpointConfig {
     pub max_body_bytes: usize,
     /// Deadline for reading the headers and the body.
     pub read_timeout: Duration,
-    /// Connections served at once; more wait to be accepted.
+    /// Connections open at once; at the cap the longest idle one is closed for a new one.
     pub max_connections: usize,
+    /// Connections open at once from one address, the same way.
+    pub max_connections_per_client: usize,
+    /// A connection without a request in flight for this long is closed.
+    pub idle_timeout: Duration,
     /// Serve HTTPS with this certificate and key (`None`: plain HTTP behind a
     /// TLS-terminating tunnel or proxy).
     pub tls: Option<Arc<tokio_rustls::rustls::ServerConfig>>,
@@ -50,13 +63,16 @@ impl std::fmt::Debug for EndpointConfig {
             .field("max_body_bytes", &self.max_body_bytes)
             .field("read_timeout", &self.read_timeout)
             .field("max_connections", &self.max_connections)
+            .field("max_connections_per_client", &self.max_connections_per_client)
+            .field("idle_timeout", &self.idle_timeout)
             .field("tls", &self.tls.is_some())
             .finish()
     }
 }
 
 impl EndpointConfig {
-    /// The defaults: 6 s for a reply, 64 KiB bodies, 10 s to read, 64 connections.
+    /// The defaults: 6 s for a reply, 64 KiB bodies, 10 s to read, 64 connections, 16
+    /// from one address, 5 s idle.
     pub fn new(verifier: Option<Arc<Verifier>>) -> EndpointConfig {
         EndpointConfig {
             verifier,
@@ -64,6 +80,8 @@ impl EndpointConfig {
             max_body_bytes: 64 * 1024,
             read_timeout: Duration::from_secs(10),
             max_connections: 64,
+            max_connections_per_client: 16,
+            idle_timeout: Duration::from_secs(5),
             tls: None,
         }
     }
@@ -109,6 +127,8 @@ pub struct EndpointStats {
     pub bad_requests: AtomicU64,
     /// Replies that did not come in time.
     pub reply_timeouts: AtomicU64,
+    /// Idle connections closed to make room for a new one or after the idle timeout.
+    pub idle_closed: AtomicU64,
 }
 
 /// What the robot says when the decision layer does not answer in time.
@@ -138,7 +158,89 @@ struct Shared {
     stats: Arc<EndpointStats>,
 }
 
-async fn handle(shared: Arc<Shared>, req: Request<Incoming>) -> Result<Response<Body>, Infallible> {
+/// One open connection as the registry sees it.
+struct Conn {
+    peer: IpAddr,
+    /// Requests in flight on it.
+    busy: AtomicUsize,
+    /// When it last began or finished a request, ms since the endpoint started.
+    last_active_ms: AtomicU64,
+    /// Closes it (an idle connection, to make room).
+    close: Notify,
+    /// Told to close: no longer counted.
+    closing: AtomicBool,
+}
+
+/// Marks a request in flight on its connection for as long as it lives.
+struct InFlight<'a> {
+    conn: &'a Conn,
+    epoch: Instant,
+}
+
+impl<'a> InFlight<'a> {
+    fn new(conn: &'a Conn, epoch: Instant) -> Self {
+        conn.busy.fetch_add(1, Ordering::AcqRel);
+        conn.last_active_ms.store(ms_since(epoch), Ordering::Release);
+        InFlight { conn, epoch }
+    }
+}
+
+impl Drop for InFlight<'_> {
+    fn drop(&mut self) {
+        self.conn.last_active_ms.store(ms_since(self.epoch), Ordering::Release);
+        self.conn.busy.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
+fn ms_since(epoch: Instant) -> u64 {
+    u64::try_from(epoch.elapsed().as_millis()).unwrap_or(u64::MAX)
+}
+
+/// The open connections, to find the one to close when there is no room.
+#[derive(Default)]
+struct Registry {
+    conns: Mutex<HashMap<u64, Arc<Conn>>>,
+}
+
+impl Registry {
+    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<u64, Arc<Conn>>> {
+        self.conns.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// Closes the longest idle connection (of `peer` only, if given); false if every
+    /// one has a request in flight.
+    fn close_longest_idle(&self, peer: Option<IpAddr>) -> bool {
+        let conns = self.lock();
+        let idle = conns
+            .values()
+            .filter(|c| {
+                peer.is_none_or(|p| c.peer == p)
+                    && c.busy.load(Ordering::Acquire) == 0
+                    && !c.closing.load(Ordering::Acquire)
+            })
+            .min_by_key(|c| c.last_active_ms.load(Ordering::Acquire));
+        match idle {
+            Some(c) => {
+                c.closing.store(true, Ordering::Release);
+                c.close.notify_one();
+                true
+            }
+            None => false,
+        }
+    }
+
+    fn count_of(&self, peer: IpAddr) -> usize {
+        self.lock().values().filter(|c| c.peer == peer && !c.closing.load(Ordering::Acquire)).count()
+    }
+}
+
+async fn handle(
+    shared: Arc<Shared>,
+    conn: Arc<Conn>,
+    epoch: Instant,
+    req: Request<Incoming>,
+) -> Result<Response<Body>, Infallible> {
+    let _in_flight = InFlight::new(&conn, epoch);
     // One deadline from arrival: reading, verification (a cold chain download included)
     // and the robot's reply share Alexa's budget.
     let arrived = Instant::now();
@@ -245,18 +347,21 @@ async fn answer(s: &Shared, request: AlexaRequest, reply_within: Duration) -> Va
     }
 }
 
-/// One connection, HTTP/1.1, until it closes or the endpoint shuts down (then the
-/// request in flight is finished).
-async fn serve_io<I>(io: I, shared: Arc<Shared>, mut closing: watch::Receiver<bool>, read_timeout: Duration)
+/// One connection, HTTP/1.1, until it closes, is closed for being idle, or the endpoint
+/// shuts down (then the request in flight is finished).
+async fn serve_io<I>(io: I, shared: Arc<Shared>, conn: Arc<Conn>, epoch: Instant, mut closing: watch::Receiver<bool>)
 where
     I: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send + 'static,
 {
-    let service = service_fn(move |req| handle(shared.clone(), req));
-    let conn = hyper::server::conn::http1::Builder::new()
+    let read_timeout = shared.cfg.read_timeout;
+    let idle_timeout = shared.cfg.idle_timeout;
+    let (svc_shared, svc_conn) = (shared.clone(), conn.clone());
+    let service = service_fn(move |req| handle(svc_shared.clone(), svc_conn.clone(), epoch, req));
+    let http = hyper::server::conn::http1::Builder::new()
         .timer(TokioTimer::new())
         .header_read_timeout(read_timeout)
         .serve_connection(TokioIo::new(io), service);
-    tokio::pin!(conn);
+    tokio::pin!(http);
     let closed = async move {
         loop {
             let now_closing = *closing.borrow();
@@ -266,11 +371,38 @@ where
         }
     };
     tokio::select! {
-        _ = conn.as_mut() => {}
-        _ = closed => {
-            conn.as_mut().graceful_shutdown();
-            let _ = conn.await;
+        _ = http.as_mut() => {}
+        _ = idle(&conn, epoch, idle_timeout) => {
+            shared.stats.idle_closed.fetch_add(1, Ordering::Relaxed);
         }
+        _ = closed => {
+            http.as_mut().graceful_shutdown();
+            let _ = http.await;
+        }
+    }
+}
+
+/// Completes when `conn` is to be closed for idleness: told to make room while it has
+/// no request in flight, or without one for `timeout`.
+async fn idle(conn: &Conn, epoch: Instant, timeout: Duration) {
+    let timeout_ms = u64::try_from(timeout.as_millis()).unwrap_or(u64::MAX);
+    loop {
+        let since = ms_since(epoch).saturating_sub(conn.last_active_ms.load(Ordering::Acquire));
+        let wait = Duration::from_millis(timeout_ms.saturating_sub(since).max(1));
+        tokio::select! {
+            _ = conn.close.notified() => {}
+            _ = tokio::time::sleep(wait) => {
+                let since = ms_since(epoch).saturating_sub(conn.last_active_ms.load(Ordering::Acquire));
+                if since < timeout_ms {
+                    continue;
+                }
+            }
+        }
+        if conn.busy.load(Ordering::Acquire) == 0 {
+            return;
+        }
+        // A request began meanwhile: it is not cut, and the connection counts again.
+        conn.closing.store(false, Ordering::Release);
     }
 }
 
@@ -284,18 +416,18 @@ pub async fn serve(
     shutdown: impl Future<Output = ()>,
 ) -> std::io::Result<()> {
     let limit = Arc::new(Semaphore::new(cfg.max_connections.max(1)));
+    let per_client = cfg.max_connections_per_client.max(1);
     let read_timeout = cfg.read_timeout;
     let tls = cfg.tls.clone().map(tokio_rustls::TlsAcceptor::from);
     let shared = Arc::new(Shared { cfg, gateway, stats });
+    let registry = Arc::new(Registry::default());
+    let epoch = Instant::now();
     let (closing_tx, closing_rx) = watch::channel(false);
     let mut tasks = tokio::task::JoinSet::new();
+    let mut next_id = 0u64;
     tokio::pin!(shutdown);
     loop {
-        let permit = tokio::select! {
-            _ = &mut shutdown => break,
-            p = limit.clone().acquire_owned() => match p { Ok(p) => p, Err(_) => break },
-        };
-        let (stream, _peer): (_, SocketAddr) = tokio::select! {
+        let (stream, peer): (_, SocketAddr) = tokio::select! {
             _ = &mut shutdown => break,
             a = listener.accept() => match a {
                 Ok(a) => a,
@@ -307,23 +439,62 @@ pub async fn serve(
                 }
             },
         };
-        let _ = stream.set_nodelay(true);
-        let shared = shared.clone();
-        let closing = closing_rx.clone();
-        let tls = tls.clone();
-        tasks.spawn(async move {
-            let _permit = permit;
-            match tls {
-                None => serve_io(stream, shared, closing, read_timeout).await,
-                Some(acceptor) => match tokio::time::timeout(read_timeout, acceptor.accept(stream)).await {
-                    Ok(Ok(s)) => serve_io(s, shared, closing, read_timeout).await,
-                    Ok(Err(_)) | Err(_) => {
-                        shared.stats.bad_requests.fetch_add(1, Ordering::Relaxed);
-                    }
-                },
-            }
-        });
         while tasks.try_join_next().is_some() {}
+        let _ = stream.set_nodelay(true);
+        // Room for it: one of this client's idle connections goes when the client is at
+        // its cap, the longest idle of all when the endpoint is.
+        if registry.count_of(peer.ip()) >= per_client && !registry.close_longest_idle(Some(peer.ip())) {
+            // Every connection of this client has a request in flight.
+            shared.stats.bad_requests.fetch_add(1, Ordering::Relaxed);
+            continue;
+        }
+        let permit = match limit.clone().try_acquire_owned() {
+            Ok(p) => Some(p),
+            Err(_) => {
+                registry.close_longest_idle(None);
+                None
+            }
+        };
+        next_id += 1;
+        let id = next_id;
+        let conn = Arc::new(Conn {
+            peer: peer.ip(),
+            busy: AtomicUsize::new(0),
+            last_active_ms: AtomicU64::new(ms_since(epoch)),
+            close: Notify::new(),
+            closing: AtomicBool::new(false),
+        });
+        registry.lock().insert(id, conn.clone());
+        let (shared, closing, tls, limit, registry) =
+            (shared.clone(), closing_rx.clone(), tls.clone(), limit.clone(), registry.clone());
+        tasks.spawn(async move {
+            // The place of a closed idle connection, or of one that finishes; a
+            // connection that gets none within the read deadline is dropped.
+            let permit = match permit {
+                Some(p) => Some(p),
+                None => tokio::time::timeout(read_timeout, limit.acquire_owned()).await.ok().and_then(Result::ok),
+            };
+            if let Some(_permit) = permit {
+                match tls {
+                    None => serve_io(stream, shared, conn, epoch, closing).await,
+                    Some(acceptor) => {
+                        let handshake = tokio::time::timeout(read_timeout, acceptor.accept(stream));
+                        tokio::select! {
+                            h = handshake => match h {
+                                Ok(Ok(s)) => serve_io(s, shared, conn, epoch, closing).await,
+                                Ok(Err(_)) | Err(_) => {
+                                    shared.stats.bad_requests.fetch_add(1, Ordering::Relaxed);
+                                }
+                            },
+                            _ = idle(&conn, epoch, shared.cfg.idle_timeout) => {
+                                shared.stats.idle_closed.fetch_add(1, Ordering::Relaxed);
+                            }
+                        }
+                    }
+                }
+            }
+            registry.lock().remove(&id);
+        });
     }
     let _ = closing_tx.send(true);
     let deadline = Instant::now() + Duration::from_secs(10);

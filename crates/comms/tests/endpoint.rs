@@ -1,6 +1,7 @@
 //! The endpoint's HTTP behaviour with a stand-in decision layer on a private memq bus:
 //! HTTPS, request types without side effects, proposals keep the session open, the
-//! reply deadline, slow and wrong requests, the connection cap and graceful shutdown.
+//! reply deadline, slow and wrong requests, the connection cap, idle connections closed
+//! to make room (a flood of them does not lock the operator out) and graceful shutdown.
 
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -308,4 +309,72 @@ async fn https_with_a_configured_certificate() {
     assert!(client::post(e.addr, "/", &[], envelope(None), Duration::from_secs(2)).await.is_err());
     e.stop().await;
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Opens `n` connections to `addr` that send nothing.
+async fn idle_connections(addr: SocketAddr, n: usize) -> Vec<tokio::net::TcpStream> {
+    let mut idle = Vec::with_capacity(n);
+    for _ in 0..n {
+        idle.push(tokio::net::TcpStream::connect(addr).await.expect("connect"));
+    }
+    idle
+}
+
+/// Whether the endpoint closed `s` (end of stream or reset).
+async fn closed_by_endpoint(s: &mut tokio::net::TcpStream) -> bool {
+    let mut b = [0u8; 1];
+    matches!(tokio::time::timeout(Duration::from_millis(200), s.read(&mut b)).await, Ok(Ok(0) | Err(_)))
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_hundred_idle_connections_do_not_lock_the_operator_out() {
+    // The idle timeout and the read deadline far beyond the test: only making room by
+    // closing the longest idle connections can let the request through.
+    let mut cfg = insecure();
+    cfg.idle_timeout = Duration::from_secs(120);
+    cfg.read_timeout = Duration::from_secs(120);
+    let (cap, per_client) = (cfg.max_connections, cfg.max_connections_per_client);
+    let e = start(cfg).await;
+    let mut flood = idle_connections(e.addr, 200).await;
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    // "Alexa, stop" from the same address as the flood (the loopback).
+    let asked = std::time::Instant::now();
+    let (status, v) = post_json(e.addr, envelope(Some(("AMAZON.StopIntent", &[])))).await;
+    let took = asked.elapsed();
+    assert_eq!(status, 200, "{v}");
+    assert_eq!(v["response"]["outputSpeech"]["text"].as_str(), Some("heard AMAZON.StopIntent []"));
+    println!("with 200 idle connections open, a request was answered in {:.1} ms", took.as_secs_f64() * 1e3);
+    // The oldest ones were closed, the newest kept: never more open than the cap.
+    let mut open = 0;
+    for s in flood.iter_mut() {
+        if !closed_by_endpoint(s).await {
+            open += 1;
+        }
+    }
+    assert!(open <= per_client.min(cap), "{open} idle connections still open (caps {per_client}, {cap})");
+    assert!(e.stats.idle_closed.load(Ordering::Relaxed) >= (200 - per_client) as u64);
+    assert!(!closed_by_endpoint(flood.last_mut().expect("one")).await, "the newest idle connection is kept");
+    e.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_idle_keep_alive_connection_is_closed_after_the_idle_timeout_and_a_busy_one_is_not_cut() {
+    let mut cfg = insecure();
+    cfg.idle_timeout = Duration::from_millis(300);
+    cfg.max_connections = 2;
+    let e = start(cfg).await;
+    // Idle from the start: closed after the timeout, not before.
+    let mut idle = idle_connections(e.addr, 1).await;
+    assert!(!closed_by_endpoint(&mut idle[0]).await, "closed before the idle timeout");
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert!(closed_by_endpoint(&mut idle[0]).await, "open after the idle timeout");
+    // A request slower than the idle timeout (400 ms) on a full endpoint: new
+    // connections close the idle one, never the busy one.
+    let addr = e.addr;
+    let slow = tokio::spawn(async move { post_json(addr, envelope(Some(("SlowIntent", &[])))).await });
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    let _more = idle_connections(e.addr, 3).await;
+    let (status, v) = slow.await.expect("slow");
+    assert_eq!((status, v["response"]["outputSpeech"]["text"].as_str()), (200, Some("heard SlowIntent []")));
+    e.stop().await;
 }

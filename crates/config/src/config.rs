@@ -80,6 +80,12 @@ pub struct WatchdogSection {
     pub stall_time_s: f64,
     /// Progress below which the task counts as stalled over the window, m.
     pub stall_progress_m: f64,
+    /// A joint whose measured velocity is further than this outside what the controller
+    /// commanded (over the last 20 ms, while it tracks) ...
+    pub tracking_error_radps: f64,
+    /// ... for this long stops the arm: it does not follow its commands (a forged
+    /// command, a failing servo, a blocked joint), s.
+    pub tracking_error_time_s: f64,
 }
 
 /// `[workspace]`
@@ -116,6 +122,8 @@ pub struct OperatorSection {
     pub separation_m: f64,
     /// Older mocap stops the arm, s.
     pub max_age_s: f64,
+    /// Fastest the hand can move, m/s: a pose that jumps faster is not believed.
+    pub max_speed_mps: f64,
 }
 
 /// Obstacle shape, in the rigid body's frame.
@@ -144,6 +152,9 @@ pub struct ObstacleSection {
     pub relaxable: bool,
     /// Older mocap stops the arm, s.
     pub max_age_s: f64,
+    /// Fastest the body can move (carried by a person), m/s: a pose that jumps faster
+    /// is not believed.
+    pub max_speed_mps: f64,
 }
 
 /// A configuration that cannot be used, with the field's path.
@@ -238,6 +249,8 @@ impl CellConfig {
         }
         within("watchdog.stall_time_s", w.stall_time_s, 0.0, 10.0, false, " s")?;
         within("watchdog.stall_progress_m", w.stall_progress_m, 0.0, 0.1, true, " m")?;
+        within("watchdog.tracking_error_radps", w.tracking_error_radps, 0.0, 2.0, false, " rad/s")?;
+        within("watchdog.tracking_error_time_s", w.tracking_error_time_s, 0.0, 0.5, false, " s")?;
         for i in 0..3 {
             let (lo, hi) = (self.workspace.goal_min_m[i], self.workspace.goal_max_m[i]);
             within(&format!("workspace.goal_min_m[{i}]"), lo, -5.0, 5.0, true, " m")?;
@@ -263,6 +276,7 @@ impl CellConfig {
         within("operator.radius_m", o.radius_m, 0.0, 1.0, false, " m")?;
         within("operator.separation_m", o.separation_m, 0.0, 2.0, false, " m")?;
         within("operator.max_age_s", o.max_age_s, 0.0, 0.5, false, " s")?;
+        within("operator.max_speed_mps", o.max_speed_mps, 0.0, 10.0, false, " m/s")?;
         if self.obstacles.len() > MAX_OBJECTS {
             return Err(err("obstacles", format!("at most {MAX_OBJECTS} objects, has {}", self.obstacles.len())));
         }
@@ -293,9 +307,32 @@ impl CellConfig {
                 return Err(err(f("min_clearance_m"), "must not exceed clearance_m"));
             }
             within(&f("max_age_s"), o.max_age_s, 0.0, 0.5, false, " s")?;
+            within(&f("max_speed_mps"), o.max_speed_mps, 0.0, 10.0, false, " m/s")?;
         }
         self.cbf_params().validate().map_err(|e| err(format!("cbf.{}", e.field), e.to_string()))?;
         Ok(())
+    }
+
+    /// Checks that every body the configuration tracks is one of `scene_bodies` (the
+    /// mocap bodies of the scene it runs with); the error names the field.
+    pub fn check_bodies(&self, scene_bodies: &[&str]) -> Result<(), ConfigError> {
+        let known = || scene_bodies.join(", ");
+        let fields = std::iter::once(("operator.body".to_owned(), &self.operator.body))
+            .chain(self.obstacles.iter().enumerate().map(|(k, o)| (format!("obstacles[{k}].body"), &o.body)));
+        for (field, body) in fields {
+            if !scene_bodies.contains(&body.as_str()) {
+                return Err(err(field, format!("{body:?} is not a mocap body of the scene ({})", known())));
+            }
+        }
+        Ok(())
+    }
+
+    /// The fastest tracked body `k` ([`CellConfig::tracked_bodies`] order) can move, m/s.
+    pub fn max_body_speed_mps(&self, k: usize) -> f64 {
+        match k {
+            0 => self.operator.max_speed_mps,
+            k => self.obstacles.get(k - 1).map_or(0.0, |o| o.max_speed_mps),
+        }
     }
 
     /// The CBF parameters this configuration gives.
@@ -405,12 +442,19 @@ mod tests {
             ("state_timeout_periods = 3", "state_timeout_periods = 4000000000", "watchdog.state_timeout_periods"),
             ("max_age_s = 0.05\n", "max_age_s = 1e9\n", "operator.max_age_s"),
             ("radius_m = 0.06", "radius_m = 1e300", "operator.radius_m"),
+            ("max_speed_mps = 3.0", "max_speed_mps = inf", "operator.max_speed_mps"),
+            ("tracking_error_radps = 0.5", "tracking_error_radps = 0.0", "watchdog.tracking_error_radps"),
         ] {
             let text = DEFAULT_CELL_TOML.replacen(from, to, 1);
             assert_ne!(text, DEFAULT_CELL_TOML, "{from}");
             let e = CellConfig::from_toml(&text, "t.toml").expect_err(to);
             assert_eq!(e.field, field, "{e}");
         }
+        let ghost = DEFAULT_CELL_TOML.replace("body = \"operator_hand\"", "body = \"ghost\"");
+        let c = CellConfig::from_toml(&ghost, "t.toml").expect("parses: the scene is not known here");
+        let e = c.check_bodies(&["turtlebot", "operator_hand"]).expect_err("no such body");
+        assert_eq!(e.field, "operator.body", "{e}");
+        assert!(CellConfig::default_cell().expect("valid").check_bodies(&["turtlebot", "operator_hand"]).is_ok());
         let unknown = DEFAULT_CELL_TOML.replace("rho_task = 5.0", "rho_task = 5.0\nrho_taks = 1.0");
         let e = CellConfig::from_toml(&unknown, "t.toml").expect_err("unknown field");
         assert!(e.message.contains("rho_taks"), "{e}");

@@ -12,6 +12,8 @@
 //!   from what the configuration can make;
 //! - [`clearance`]: [`Clearances`], the arm's distance to every tracked body as an
 //!   observer of the bus sees it;
+//! - [`timing`]: [`SourceClock`], a sample's time from its own stamp, with the source's
+//!   clock offset estimated and bounded;
 //! - [`Clock`]: where a node takes the time from.
 //!
 //! No I/O beyond parsing text, no clock, no wire types: the nodes convert at their edges.
@@ -21,6 +23,7 @@ pub mod config;
 pub mod obstacles;
 pub mod robot;
 pub mod solver;
+pub mod timing;
 pub mod tracker;
 
 pub use clearance::Clearances;
@@ -28,6 +31,7 @@ pub use config::{CellConfig, ConfigError, DEFAULT_CELL_TOML};
 pub use obstacles::{BodyPose, fill_obstacles};
 pub use robot::{HOME_Q_RAD, UR10E_URDF, ur10e_model};
 pub use solver::{SolverChoice, cbf_controller, solver_for};
+pub use timing::{ClockOffsetError, SourceClock};
 pub use tracker::{BodySample, BodyTracker};
 
 /// Where a node takes the time from.

@@ -13,7 +13,7 @@ use hrc_config::{Clock, ConfigError};
 use hrc_msgs::{channels, hrc};
 use hrc_node::{Direction, NodeContext};
 
-pub use node::{ControlTask, ControllerNode, TaskRejection, body_sample, task_from_msg};
+pub use node::{ControlTask, ControllerNode, TaskRejection, body_sample, capture_latency_us, task_from_msg};
 
 /// Errors of the control layer.
 #[derive(Debug)]
@@ -115,9 +115,10 @@ pub struct RunStats {
 /// simulated time) nothing happens between states.
 pub fn run(ctx: &NodeContext, node: &mut ControllerNode, clock: Clock) -> Result<RunStats, Error> {
     let lcm = &ctx.lcm;
-    let states = lcm.subscribe_guarded::<hrc::Ur10eState>(channels::UR10E_STATE, 64, ctx.guard())?;
-    let mocap = lcm.subscribe_guarded::<hrc::MocapFrame>(channels::MOCAP, 64, ctx.guard())?;
-    let tasks = lcm.subscribe_guarded::<hrc::ActiveTask>(channels::ACTIVE_TASK, 64, ctx.guard())?;
+    // One source each: a second robot, mocap or decision source is refused and counted.
+    let states = ctx.subscribe_one_source::<hrc::Ur10eState>(channels::UR10E_STATE, 64)?;
+    let mocap = ctx.subscribe_one_source::<hrc::MocapFrame>(channels::MOCAP, 64)?;
+    let tasks = ctx.subscribe_one_source::<hrc::ActiveTask>(channels::ACTIVE_TASK, 64)?;
     let bridges = lcm.subscribe::<hrc::BridgeStatus>(channels::BRIDGE_STATUS, 64)?;
     let h = &ctx.health;
     let (in_state, in_mocap, in_task, in_bridge) = (
@@ -139,6 +140,9 @@ pub fn run(ctx: &NodeContext, node: &mut ControllerNode, clock: Clock) -> Result
         let first = states.recv_timeout(period)?;
         let wall = now_utime();
         h.beat(wall);
+        h.guarded(in_state, states.guard_stats());
+        h.guarded(in_mocap, mocap.guard_stats());
+        h.guarded(in_task, tasks.guard_stats());
         // The newest state; undecodable or refused ones are counted by the subscription.
         let mut newest = first.and_then(Result::ok).map(|s| s.msg);
         while let Some(s) = states.try_recv() {

@@ -10,6 +10,19 @@
 //! `max_age_s` (or was never seen), when any input is not finite, and when the QP has no
 //! solution. A task with out-of-range parameters is rejected with a reason in the status
 //! and the previous task stays in force.
+//!
+//! Ages come from the samples' own stamps ([`SourceClock`]: the source's clock offset
+//! estimated and bounded), so a controller that was not scheduled for a while never
+//! computes a command from the old states it then reads. A new state or mocap source,
+//! a state sequence or robot controller time that goes back (the robot restarted), or
+//! states missing for over a second, drop the task: the arm holds until the decision
+//! layer issues one again. A tracked pose that jumps faster
+//! than its body can move holds the arm until the poses agree again. Two faults fail the
+//! task in force and hold zero until the next task: a joint that does not follow the
+//! commands (measured velocity outside what was commanded over the last 20 ms, beyond
+//! `tracking_error_radps` for `tracking_error_time_s`: a forged command, a failing
+//! servo, a blocked joint), and the robot stopping itself (a protective, safeguard or
+//! emergency stop in the state's safety mode: on the UR10e, a contact).
 
 use std::time::Instant;
 
@@ -17,7 +30,8 @@ use nalgebra::{Point3, Vector6};
 
 use hrc_cbf::{CbfController, CbfStatus, Obstacle, QpSolver, Relaxation, TaskSpec};
 use hrc_config::{
-    BodyPose, BodySample, BodyTracker, CellConfig, SolverChoice, cbf_controller, fill_obstacles, solver_for,
+    BodyPose, BodySample, BodyTracker, CellConfig, SolverChoice, SourceClock, cbf_controller, fill_obstacles,
+    solver_for,
 };
 use hrc_kinematics::RobotModel;
 use hrc_msgs::hrc;
@@ -40,6 +54,12 @@ pub struct ControlTask {
     pub speed_scale: f64,
     /// Clearance in force per configured obstacle (same order as the configuration), m.
     pub clearance_m: Vec<f64>,
+}
+
+/// The capture-to-publish latency a frame reports, µs (0 when unknown or absurd).
+pub fn capture_latency_us(msg: &hrc::MocapFrame) -> i64 {
+    let ms = f64::from(msg.latency_ms);
+    if ms.is_finite() && (0.0..=1000.0).contains(&ms) { (ms * 1e3) as i64 } else { 0 }
 }
 
 /// A wire rigid body as a tracker sample.
@@ -177,6 +197,73 @@ pub struct ControllerNode {
     bridges: Vec<BridgeHealth>,
     /// Zero was commanded for stale or invalid input since the last QP.
     held_zero: bool,
+    /// The clocks of the state and the mocap sources.
+    state_clock: SourceClock,
+    mocap_clock: SourceClock,
+    /// The state source (sender id, newest seq) and the mocap source (sender id, seq).
+    state_source: Option<(i64, i64)>,
+    /// The robot controller's time of the newest state, s.
+    controller_time_s: f64,
+    mocap_source: Option<(i64, i64)>,
+    /// A source whose clock is too far off, and why.
+    clock_fault: Option<String>,
+    /// The robot's safety mode says it stopped itself.
+    robot_stopped: Option<i8>,
+    /// Why the task was dropped (a restart), until the next task.
+    dropped: Option<String>,
+    /// A fault that holds zero until the next task: its flag and why.
+    fault: Option<(i32, String)>,
+    /// The latest commands, for the tracking check (a ring).
+    recent: [RecentCommand; RECENT_COMMANDS],
+    recent_next: usize,
+    /// Since when a joint has been outside what was commanded, µs.
+    tracking_off_since: Option<i64>,
+}
+
+/// A command as the tracking check remembers it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct RecentCommand {
+    utime: i64,
+    qd_radps: [f64; 6],
+    /// Computed by the QP for a task (not a zero for stale input, a stop or a fault).
+    tracking: bool,
+}
+
+/// States missing for longer than this drop the task, µs.
+const STATE_GAP_DROP_US: i64 = 1_000_000;
+
+/// Commands remembered for the tracking check: 128 ms at 500 Hz.
+const RECENT_COMMANDS: usize = 64;
+
+/// The measured velocity is compared with the commands of this window, µs.
+const TRACKING_WINDOW_US: i64 = 20_000;
+
+/// The tracking check runs only when every command of this window tracked a task (after
+/// a zero or a stop the robot ramps down at its own rate), µs.
+const TRACKING_GRACE_US: i64 = 100_000;
+
+/// Safety modes in which the robot has stopped itself (UR RTDE `safety_mode`).
+const STOPPED_SAFETY_MODES: [i8; 7] = [
+    hrc::Ur10eState::SAFETY_MODE_PROTECTIVE_STOP,
+    hrc::Ur10eState::SAFETY_MODE_RECOVERY,
+    hrc::Ur10eState::SAFETY_MODE_SAFEGUARD_STOP,
+    hrc::Ur10eState::SAFETY_MODE_SYSTEM_EMERGENCY_STOP,
+    hrc::Ur10eState::SAFETY_MODE_ROBOT_EMERGENCY_STOP,
+    hrc::Ur10eState::SAFETY_MODE_VIOLATION,
+    hrc::Ur10eState::SAFETY_MODE_FAULT,
+];
+
+fn safety_mode_words(mode: i8) -> &'static str {
+    match mode {
+        hrc::Ur10eState::SAFETY_MODE_PROTECTIVE_STOP => "a protective stop (it detected a contact or a force)",
+        hrc::Ur10eState::SAFETY_MODE_RECOVERY => "recovery mode (a joint is outside its limits)",
+        hrc::Ur10eState::SAFETY_MODE_SAFEGUARD_STOP => "a safeguard stop",
+        hrc::Ur10eState::SAFETY_MODE_SYSTEM_EMERGENCY_STOP | hrc::Ur10eState::SAFETY_MODE_ROBOT_EMERGENCY_STOP => {
+            "an emergency stop"
+        }
+        hrc::Ur10eState::SAFETY_MODE_VIOLATION => "a safety violation",
+        _ => "a safety fault",
+    }
 }
 
 /// A hardware bridge's health as its last status showed it.
@@ -222,7 +309,7 @@ impl ControllerNode {
         let status =
             hrc::ControlStatus { solver: solver_code, constraints: Vec::with_capacity(rows + 6), ..Default::default() };
         Ok(ControllerNode {
-            bodies: cfg.tracked_bodies().map(BodyTracker::new).collect(),
+            bodies: BodyTracker::for_cell(&cfg),
             obstacles: Vec::with_capacity(cfg.obstacles.len() + 1),
             task: ControlTask {
                 task_id: 0,
@@ -245,6 +332,18 @@ impl ControllerNode {
             status,
             bridges: Vec::with_capacity(MAX_BRIDGES),
             held_zero: false,
+            state_clock: SourceClock::new(),
+            mocap_clock: SourceClock::new(),
+            state_source: None,
+            controller_time_s: f64::NEG_INFINITY,
+            mocap_source: None,
+            clock_fault: None,
+            robot_stopped: None,
+            dropped: None,
+            fault: None,
+            recent: [RecentCommand::default(); RECENT_COMMANDS],
+            recent_next: 0,
+            tracking_off_since: None,
         })
     }
 
@@ -258,15 +357,69 @@ impl ControllerNode {
         &self.cfg
     }
 
-    /// Takes a new robot state.
+    /// Takes a new robot state that arrived at `now_utime`. Its time is its own stamp on
+    /// this clock; a new source or a sequence that went back drops the task.
     pub fn on_state(&mut self, msg: &hrc::Ur10eState, now_utime: i64) {
+        let sender = msg.auth.sender_id;
+        match self.state_source {
+            Some((s, seq)) if s != sender || msg.seq < seq => {
+                self.state_clock.reset();
+                self.drop_task("the robot restarted or another robot source took over");
+            }
+            // A bridge keeps its own sequence when the robot behind it restarts; the
+            // robot's controller time then starts again.
+            _ if msg.controller_time_s < self.controller_time_s - 1e-3 => {
+                self.drop_task("the robot restarted (its controller time went back)");
+            }
+            _ => {}
+        }
+        self.state_source = Some((sender, msg.seq));
+        if msg.controller_time_s.is_finite() {
+            self.controller_time_s = msg.controller_time_s;
+        }
+        let sampled = match self.state_clock.local(msg.utime, now_utime) {
+            Ok(t) => {
+                self.clock_fault = None;
+                t
+            }
+            Err(e) => {
+                self.clock_fault = Some(format!("the robot state source: {e}"));
+                return;
+            }
+        };
+        // States missing for a while (the robot gone, this process not scheduled): the
+        // cell may have changed meanwhile, so the motion is checked and issued again.
+        if let Some((_, before, _, _)) = self.state
+            && sampled - before > STATE_GAP_DROP_US
+        {
+            self.drop_task(&format!("the robot state was missing for {:.1} s", (sampled - before) as f64 * 1e-6));
+        }
+        self.robot_stopped = STOPPED_SAFETY_MODES.contains(&msg.safety_mode).then_some(msg.safety_mode);
         let q = Vector6::from_row_slice(&msg.q_rad);
         let qd = Vector6::from_row_slice(&msg.qd_radps);
         self.nonfinite_state = !(q.iter().chain(qd.iter()).all(|v| v.is_finite()));
         if self.state.is_none() {
             self.ctl.set_previous_command(&if self.nonfinite_state { Vector6::zeros() } else { qd });
         }
-        self.state = Some((msg.seq, now_utime, q, qd));
+        self.state = Some((msg.seq, sampled, q, qd));
+    }
+
+    /// Drops the task in force for a hold (task 0) until the decision layer issues one
+    /// again; `why` goes into the statuses.
+    fn drop_task(&mut self, why: &str) {
+        if self.task.task_id != 0 || self.task.goal_world_m.is_some() {
+            self.task = ControlTask {
+                task_id: 0,
+                goal_world_m: None,
+                stop: false,
+                tolerance_m: 0.0,
+                speed_scale: 1.0,
+                clearance_m: self.cfg.obstacles.iter().map(|o| o.clearance_m).collect(),
+            };
+            self.progress = None;
+            self.stalled = false;
+            self.dropped = Some(why.to_owned());
+        }
     }
 
     /// Takes a hardware bridge's status. Once a bridge has reported, the controller
@@ -284,11 +437,29 @@ impl ControllerNode {
         }
     }
 
-    /// Takes a mocap frame; bodies are matched by name.
+    /// Takes a mocap frame that arrived at `now_utime`; bodies are matched by name. Its
+    /// time is its own stamp on this clock, less the capture latency it reports; a new
+    /// source or a sequence that went back drops the task.
     pub fn on_mocap(&mut self, msg: &hrc::MocapFrame, now_utime: i64) {
+        let sender = msg.auth.sender_id;
+        match self.mocap_source {
+            Some((s, seq)) if s != sender || msg.seq < seq => {
+                self.mocap_clock.reset();
+                self.drop_task("the motion capture restarted or another source took over");
+            }
+            _ => {}
+        }
+        self.mocap_source = Some((sender, msg.seq));
+        let sampled = match self.mocap_clock.local(msg.utime, now_utime) {
+            Ok(t) => t - capture_latency_us(msg),
+            Err(e) => {
+                self.clock_fault = Some(format!("the motion capture source: {e}"));
+                return;
+            }
+        };
         for b in &msg.bodies {
             if let Some(t) = self.bodies.iter_mut().find(|t| t.name == b.name) {
-                t.update(now_utime, &body_sample(b));
+                t.update(sampled, &body_sample(b));
             }
         }
     }
@@ -317,6 +488,12 @@ impl ControllerNode {
                 self.rejection = None;
                 self.progress = None;
                 self.stalled = false;
+                // A task issued after a restart or a fault: the controller moves again,
+                // and the tracking check waits for the commands of this task.
+                self.dropped = None;
+                self.fault = None;
+                self.tracking_off_since = None;
+                self.recent = [RecentCommand::default(); RECENT_COMMANDS];
                 Ok(())
             }
             Err(e) => {
@@ -329,16 +506,17 @@ impl ControllerNode {
     /// One control period: computes the command and the status for time `now_utime`.
     pub fn tick(&mut self, now_utime: i64) -> (&hrc::JointVelocityCommand, &hrc::ControlStatus) {
         let mut flags = 0;
-        if let Some(r) = &self.rejection {
+        if self.rejection.is_some() {
             flags |= hrc::ControlStatus::FLAG_TASK_REJECTED;
-            if self.status.message != r.reason {
-                self.status.message.clear();
-                self.status.message.push_str(&r.reason);
-            }
-        } else if !self.status.message.is_empty() {
-            self.status.message.clear();
         }
-        let Some((state_seq, _, q, qd)) = self.state else {
+        if self.dropped.is_some() {
+            flags |= hrc::ControlStatus::FLAG_TASK_DROPPED;
+        }
+        if self.clock_fault.is_some() {
+            flags |= hrc::ControlStatus::FLAG_SOURCE_CLOCK;
+        }
+        let Some((state_seq, sampled, q, qd)) = self.state else {
+            self.set_message();
             flags |= hrc::ControlStatus::FLAG_STATE_STALE;
             return self.finish(
                 now_utime,
@@ -355,6 +533,28 @@ impl ControllerNode {
         if self.nonfinite_state {
             flags |= hrc::ControlStatus::FLAG_NONFINITE_INPUT;
         }
+        // Faults that fail the task in force: the robot stopped itself, or a joint does
+        // not follow the commands.
+        if let Some(mode) = self.robot_stopped {
+            flags |= hrc::ControlStatus::FLAG_ROBOT_STOPPED;
+            // A motion in force fails; a hold or a stop only holds zero meanwhile.
+            if self.fault.is_none() && self.task.goal_world_m.is_some() {
+                self.fault = Some((
+                    hrc::ControlStatus::FLAG_ROBOT_STOPPED,
+                    format!("the robot stopped itself: {}", safety_mode_words(mode)),
+                ));
+            }
+        }
+        if self.fault.is_none() && flags & hrc::ControlStatus::FLAG_STATE_STALE == 0 && !self.nonfinite_state {
+            self.check_tracking(sampled, &qd);
+        }
+        if let Some((flag, _)) = &self.fault {
+            flags |= flag;
+        }
+        if self.bodies.iter().any(|b| !b.settled(now_utime)) {
+            flags |= hrc::ControlStatus::FLAG_MOCAP_IMPLAUSIBLE;
+        }
+        self.set_message();
         let status_timeout_us = (BRIDGE_STATUS_TIMEOUT_S * 1e6) as i64;
         if self.bridges.iter().any(|b| !b.healthy || now_utime - b.received_utime > status_timeout_us) {
             flags |= hrc::ControlStatus::FLAG_BRIDGE_UNHEALTHY;
@@ -375,10 +575,16 @@ impl ControllerNode {
         let stop = hrc::ControlStatus::FLAG_STATE_STALE
             | hrc::ControlStatus::FLAG_MOCAP_STALE
             | hrc::ControlStatus::FLAG_NONFINITE_INPUT
-            | hrc::ControlStatus::FLAG_BRIDGE_UNHEALTHY;
+            | hrc::ControlStatus::FLAG_BRIDGE_UNHEALTHY
+            | hrc::ControlStatus::FLAG_SOURCE_CLOCK
+            | hrc::ControlStatus::FLAG_MOCAP_IMPLAUSIBLE
+            | hrc::ControlStatus::FLAG_ROBOT_STOPPED
+            | hrc::ControlStatus::FLAG_TRACKING_FAULT;
         if flags & stop != 0 {
             let reason = if flags & hrc::ControlStatus::FLAG_NONFINITE_INPUT != 0 {
                 hrc::JointVelocityCommand::REASON_INVALID_INPUT_ZERO
+            } else if flags & (hrc::ControlStatus::FLAG_ROBOT_STOPPED | hrc::ControlStatus::FLAG_TRACKING_FAULT) != 0 {
+                hrc::JointVelocityCommand::REASON_FAULT_ZERO
             } else {
                 hrc::JointVelocityCommand::REASON_WATCHDOG_ZERO
             };
@@ -417,6 +623,74 @@ impl ControllerNode {
         self.finish(now_utime, state_seq, out.qd_radps, flags, Some((out, solve_us)), reason)
     }
 
+    /// The status message: why the task was rejected, else what holds the arm.
+    fn set_message(&mut self) {
+        let why = self
+            .rejection
+            .as_ref()
+            .map(|r| r.reason.as_str())
+            .or(self.fault.as_ref().map(|(_, m)| m.as_str()))
+            .or(self.clock_fault.as_deref())
+            .or(self.dropped.as_deref())
+            .unwrap_or("");
+        if self.status.message != why {
+            self.status.message.clear();
+            self.status.message.push_str(why);
+        }
+    }
+
+    /// The tracking check for a state measured at `sampled` (local µs): each joint's
+    /// velocity against the commands of the last [`TRACKING_WINDOW_US`]; outside them by
+    /// more than the bound for longer than allowed, a fault.
+    fn check_tracking(&mut self, sampled: i64, qd: &Vector6<f64>) {
+        let w = &self.cfg.watchdog;
+        let mut lo = [f64::INFINITY; 6];
+        let mut hi = [f64::NEG_INFINITY; 6];
+        let mut in_window = 0;
+        let mut grace_ok = true;
+        let mut oldest = i64::MAX;
+        for c in self.recent.iter().filter(|c| c.utime != 0) {
+            oldest = oldest.min(c.utime);
+            let age = sampled - c.utime;
+            if (0..=TRACKING_GRACE_US).contains(&age) && !c.tracking {
+                grace_ok = false;
+            }
+            if (0..=TRACKING_WINDOW_US).contains(&age) {
+                in_window += 1;
+                for i in 0..6 {
+                    lo[i] = lo[i].min(c.qd_radps[i]);
+                    hi[i] = hi[i].max(c.qd_radps[i]);
+                }
+            }
+        }
+        // A whole grace window of tracking commands is needed to judge.
+        if !grace_ok || in_window == 0 || sampled - oldest < TRACKING_GRACE_US {
+            self.tracking_off_since = None;
+            return;
+        }
+        let (joint, off) = (0..6)
+            .map(|i| (i, (lo[i] - qd[i]).max(qd[i] - hi[i]).max(0.0)))
+            .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
+        if off <= w.tracking_error_radps {
+            self.tracking_off_since = None;
+            return;
+        }
+        let since = *self.tracking_off_since.get_or_insert(sampled);
+        if (sampled - since) as f64 * 1e-6 >= w.tracking_error_time_s {
+            self.fault = Some((
+                hrc::ControlStatus::FLAG_TRACKING_FAULT,
+                format!(
+                    "joint {} moved at {:.2} rad/s while {:.2} to {:.2} rad/s was commanded: the arm does not follow \
+                     its commands",
+                    joint + 1,
+                    qd[joint],
+                    lo[joint],
+                    hi[joint]
+                ),
+            ));
+        }
+    }
+
     fn finish(
         &mut self,
         now: i64,
@@ -429,6 +703,12 @@ impl ControllerNode {
         if qd.iter().all(|v| *v == 0.0) {
             flags |= hrc::ControlStatus::FLAG_ZERO_COMMAND;
         }
+        self.recent[self.recent_next] = RecentCommand {
+            utime: now,
+            qd_radps: qd.into(),
+            tracking: reason == hrc::JointVelocityCommand::REASON_TRACKING,
+        };
+        self.recent_next = (self.recent_next + 1) % RECENT_COMMANDS;
         let c = &mut self.command;
         c.utime = now;
         c.seq += 1;

@@ -20,6 +20,29 @@ fn state(seq: i64, q: [f64; 6]) -> hrc::Ur10eState {
     hrc::Ur10eState { seq, q_rad: q, ..Default::default() }
 }
 
+/// A state or frame as its source stamps it when it is sent at `t` (µs; delivery takes
+/// no time in these tests).
+fn stamped<M: Stamped>(mut m: M, t: i64) -> M {
+    m.stamp(t);
+    m
+}
+
+trait Stamped: Clone {
+    fn stamp(&mut self, t: i64);
+}
+
+impl Stamped for hrc::Ur10eState {
+    fn stamp(&mut self, t: i64) {
+        self.utime = t;
+    }
+}
+
+impl Stamped for hrc::MocapFrame {
+    fn stamp(&mut self, t: i64) {
+        self.utime = t;
+    }
+}
+
 fn mocap() -> hrc::MocapFrame {
     hrc_control::mocap_frame(&[("turtlebot", [-1.05, 0.55, 0.096]), ("operator_hand", [-1.35, 0.9, 0.3])])
 }
@@ -36,8 +59,8 @@ const STOP: i32 = hrc::ControlStatus::FLAG_STATE_STALE
 fn tracks_a_goal_when_inputs_are_fresh() {
     let mut n = node();
     n.on_task(&task(7, [-0.6, -0.4, 0.1])).expect("valid task");
-    n.on_state(&state(1, HOME), 0);
-    n.on_mocap(&mocap(), 0);
+    n.on_state(&stamped(state(1, HOME), 0), 0);
+    n.on_mocap(&stamped(mocap(), 0), 0);
     let (cmd, status) = n.tick(MS);
     assert_eq!(status.flags & STOP, 0, "flags {:#x}", status.flags);
     assert_eq!(status.qp_status, hrc::ControlStatus::QP_SOLVED);
@@ -59,29 +82,29 @@ fn stale_state_and_stale_mocap_command_zero() {
     assert_ne!(status.flags & hrc::ControlStatus::FLAG_STATE_STALE, 0);
     assert_eq!(cmd.qd_radps, [0.0; 6]);
     // State but never any mocap of the configured bodies.
-    n.on_state(&state(1, HOME), 0);
+    n.on_state(&stamped(state(1, HOME), 0), 0);
     let (cmd, status) = n.tick(MS);
     assert_ne!(status.flags & hrc::ControlStatus::FLAG_MOCAP_STALE, 0);
     assert_eq!(cmd.qd_radps, [0.0; 6]);
     assert_eq!(cmd.reason, hrc::JointVelocityCommand::REASON_WATCHDOG_ZERO);
     // Fresh: moves. 6 ms later (3 periods): still fresh. 6.001 ms: stale.
-    n.on_mocap(&mocap(), MS);
+    n.on_mocap(&stamped(mocap(), MS), MS);
     assert_eq!(n.tick(2 * MS).1.flags & STOP, 0);
     assert_eq!(n.tick(6 * MS).1.flags & STOP, 0);
     let (cmd, status) = n.tick(6 * MS + 1);
     assert_ne!(status.flags & hrc::ControlStatus::FLAG_STATE_STALE, 0);
     assert_eq!(cmd.qd_radps, [0.0; 6]);
     // Mocap older than max_age_s = 50 ms.
-    n.on_state(&state(2, HOME), 50 * MS);
+    n.on_state(&stamped(state(2, HOME), 50 * MS), 50 * MS);
     assert_eq!(n.tick(51 * MS).1.flags & STOP, 0);
-    n.on_state(&state(3, HOME), 52 * MS);
+    n.on_state(&stamped(state(3, HOME), 52 * MS), 52 * MS);
     let status = n.tick(52 * MS).1;
     assert_ne!(status.flags & hrc::ControlStatus::FLAG_MOCAP_STALE, 0, "mocap from t = 1 ms is 51 ms old");
     // A body whose tracking is lost does not refresh its age.
     let mut lost = mocap();
     lost.bodies[0].tracking_valid = false;
-    n.on_mocap(&lost, 53 * MS);
-    n.on_state(&state(4, HOME), 53 * MS);
+    n.on_mocap(&stamped(lost.clone(), 53 * MS), 53 * MS);
+    n.on_state(&stamped(state(4, HOME), 53 * MS), 53 * MS);
     assert_ne!(n.tick(53 * MS).1.flags & hrc::ControlStatus::FLAG_MOCAP_STALE, 0);
 }
 
@@ -89,23 +112,23 @@ fn stale_state_and_stale_mocap_command_zero() {
 fn nan_anywhere_commands_zero() {
     let mut n = node();
     n.on_task(&task(1, [-0.6, -0.4, 0.1])).expect("valid");
-    n.on_mocap(&mocap(), 0);
+    n.on_mocap(&stamped(mocap(), 0), 0);
     let mut q = HOME;
     q[3] = f64::NAN;
-    n.on_state(&state(1, q), 0);
+    n.on_state(&stamped(state(1, q), 0), 0);
     let (cmd, status) = n.tick(MS);
     assert_ne!(status.flags & hrc::ControlStatus::FLAG_NONFINITE_INPUT, 0);
     assert_eq!(cmd.qd_radps, [0.0; 6]);
     assert_eq!(cmd.reason, hrc::JointVelocityCommand::REASON_INVALID_INPUT_ZERO);
     let mut qd = state(2, HOME);
     qd.qd_radps[0] = f64::INFINITY;
-    n.on_state(&qd, MS);
+    n.on_state(&stamped(qd, MS), MS);
     assert_eq!(n.tick(MS).0.qd_radps, [0.0; 6]);
     // A NaN obstacle pose is ignored (the body then goes stale), never used.
-    n.on_state(&state(3, HOME), 2 * MS);
+    n.on_state(&stamped(state(3, HOME), 2 * MS), 2 * MS);
     let mut bad = mocap();
     bad.bodies[0].position_m[1] = f64::NAN;
-    n.on_mocap(&bad, 2 * MS);
+    n.on_mocap(&stamped(bad, 2 * MS), 2 * MS);
     let (_, status) = n.tick(2 * MS);
     assert_eq!(status.flags & STOP, 0, "the last good pose is 2 ms old");
     assert!(status.min_clearance_m.is_finite());
@@ -156,8 +179,8 @@ fn bad_tasks_are_rejected_and_the_previous_task_stays() {
         let e = n.on_task(&t).expect_err(want);
         assert!(e.reason.contains(want), "{}: {}", t.task_id, e.reason);
         assert_eq!(n.task().task_id, 1, "the previous task stays in force");
-        n.on_state(&state(1, HOME), 0);
-        n.on_mocap(&mocap(), 0);
+        n.on_state(&stamped(state(1, HOME), 0), 0);
+        n.on_mocap(&stamped(mocap(), 0), 0);
         let (cmd, status) = n.tick(MS);
         assert_ne!(status.flags & hrc::ControlStatus::FLAG_TASK_REJECTED, 0);
         assert_eq!(status.message, e.reason);
@@ -188,8 +211,8 @@ fn a_stop_task_commands_zero_at_once_and_hold_decelerates() {
         let mut t = 0;
         for i in 0..50 {
             t = i * 2 * MS;
-            n.on_state(&state(i, HOME), t);
-            n.on_mocap(&mocap(), t);
+            n.on_state(&stamped(state(i, HOME), t), t);
+            n.on_mocap(&stamped(mocap(), t), t);
             n.tick(t);
         }
         t
@@ -198,11 +221,11 @@ fn a_stop_task_commands_zero_at_once_and_hold_decelerates() {
     let t = moving(&mut n);
     let stop = hrc::ActiveTask { task_id: 2, kind: hrc::ActiveTask::KIND_NONE, ..Default::default() };
     n.on_task(&stop).expect("a stop is always accepted");
-    n.on_state(&state(60, HOME), t + 2 * MS);
-    n.on_mocap(&mocap(), t + 2 * MS);
+    n.on_state(&stamped(state(60, HOME), t + 2 * MS), t + 2 * MS);
+    n.on_mocap(&stamped(mocap(), t + 2 * MS), t + 2 * MS);
     let (cmd, status) = n.tick(t + 2 * MS);
     assert_eq!(cmd.qd_radps, [0.0; 6], "zero on the first tick after the stop");
-    assert_eq!(cmd.reason, hrc::JointVelocityCommand::REASON_STOPPED);
+    assert_eq!(cmd.reason, hrc::JointVelocityCommand::REASON_STOPPED, "flags {:#x} {}", status.flags, status.message);
     assert_ne!(status.flags & hrc::ControlStatus::FLAG_ZERO_COMMAND, 0);
     assert_eq!(status.task_id, 2);
 
@@ -211,8 +234,8 @@ fn a_stop_task_commands_zero_at_once_and_hold_decelerates() {
     let t = moving(&mut n);
     let hold = hrc::ActiveTask { task_id: 3, kind: hrc::ActiveTask::KIND_HOLD, speed_scale: 1.0, ..Default::default() };
     n.on_task(&hold).expect("valid");
-    n.on_state(&state(60, HOME), t + 2 * MS);
-    n.on_mocap(&mocap(), t + 2 * MS);
+    n.on_state(&stamped(state(60, HOME), t + 2 * MS), t + 2 * MS);
+    n.on_mocap(&stamped(mocap(), t + 2 * MS), t + 2 * MS);
     let (cmd, _) = n.tick(t + 2 * MS);
     assert_eq!(cmd.reason, hrc::JointVelocityCommand::REASON_TRACKING);
     assert!(cmd.qd_radps.iter().any(|v| v.abs() > 1e-3), "a hold ramps down: {:?}", cmd.qd_radps);
@@ -226,16 +249,22 @@ fn a_new_task_does_not_inherit_the_stall_flag_while_the_qp_is_not_run() {
     let blocker = hrc_control::mocap_frame(&[("turtlebot", [-0.6, -0.4, 0.1]), ("operator_hand", [-1.35, 0.9, 0.3])]);
     let mut stalled = false;
     let mut t = 0;
+    // The joints report the velocity commanded (the tracking check is content), the
+    // position stays: the task makes no progress.
+    let mut qd = [0.0; 6];
     for i in 0..2000 {
         t = i * 2 * MS;
-        n.on_state(&state(i, HOME), t);
-        n.on_mocap(&blocker, t);
-        stalled |= n.tick(t).1.stalled;
+        n.on_state(&stamped(hrc::Ur10eState { qd_radps: qd, ..state(i, HOME) }, t), t);
+        n.on_mocap(&stamped(blocker.clone(), t), t);
+        let (cmd, status) = n.tick(t);
+        assert_eq!(status.flags & hrc::ControlStatus::FLAG_TRACKING_FAULT, 0, "{}", status.message);
+        qd = cmd.qd_radps;
+        stalled |= status.stalled;
     }
     assert!(stalled, "the blocked task stalls (the arm does not move in this test)");
     // New task while mocap is stale: the QP does not run, and the new task is not stalled.
     n.on_task(&task(2, [-0.75, 0.15, 0.1])).expect("valid");
-    n.on_state(&state(3000, HOME), t + 200 * MS);
+    n.on_state(&stamped(state(3000, HOME), t + 200 * MS), t + 200 * MS);
     let (_, s) = n.tick(t + 200 * MS);
     assert_ne!(s.flags & hrc::ControlStatus::FLAG_MOCAP_STALE, 0);
     assert_eq!(s.task_id, 2);
@@ -253,8 +282,8 @@ fn an_unhealthy_or_silent_bridge_is_stale_input() {
     let mut n = node();
     n.on_task(&task(1, [-0.6, -0.4, 0.1])).expect("valid");
     let fresh = |n: &mut ControllerNode, t: i64| {
-        n.on_state(&state(t, HOME), t);
-        n.on_mocap(&mocap(), t);
+        n.on_state(&stamped(state(t, HOME), t), t);
+        n.on_mocap(&stamped(mocap(), t), t);
         let (cmd, status) = n.tick(t);
         (cmd.qd_radps, cmd.reason, status.flags)
     };
@@ -296,4 +325,206 @@ fn an_unhealthy_or_silent_bridge_is_stale_input() {
     let (qd, _, flags) = fresh(&mut n, 3001 * MS);
     assert_ne!(flags & UNHEALTHY, 0, "natnet silent for 1.501 s");
     assert_eq!(qd, [0.0; 6]);
+}
+
+/// Runs `n` on fresh states for `ticks` periods from `t0`, the joints following the
+/// commands; returns the time of the last tick and the last command.
+fn follow(n: &mut ControllerNode, t0: i64, first_seq: i64, ticks: i64) -> (i64, [f64; 6]) {
+    let mut qd = [0.0; 6];
+    let mut t = t0;
+    for i in 0..ticks {
+        t = t0 + i * 2 * MS;
+        n.on_state(&stamped(hrc::Ur10eState { qd_radps: qd, ..state(first_seq + i, HOME) }, t), t);
+        n.on_mocap(&stamped(mocap(), t), t);
+        qd = n.tick(t).0.qd_radps;
+    }
+    (t, qd)
+}
+
+#[test]
+fn states_read_late_are_as_old_as_their_stamps_and_never_tracked() {
+    let mut n = node();
+    n.on_task(&task(1, [-0.6, -0.4, 0.1])).expect("valid");
+    let (t, _) = follow(&mut n, 0, 1, 50);
+    assert_eq!(n.tick(t).0.reason, hrc::JointVelocityCommand::REASON_TRACKING);
+    // The controller was not scheduled for a second: the states of that second (those
+    // that fit in the socket) are read at once when it wakes.
+    let woke = t + 1_000_000;
+    for k in 0..100 {
+        let sent = t + 2 * MS * (k + 1);
+        n.on_state(&stamped(state(100 + k, HOME), sent), woke);
+        let (cmd, status) = n.tick(woke);
+        assert_ne!(status.flags & hrc::ControlStatus::FLAG_STATE_STALE, 0, "state {k} counted as fresh");
+        assert_eq!(cmd.qd_radps, [0.0; 6]);
+        assert_eq!(cmd.reason, hrc::JointVelocityCommand::REASON_WATCHDOG_ZERO);
+    }
+    // The first fresh state: tracking again.
+    n.on_state(&stamped(state(1000, HOME), woke + MS), woke + MS);
+    n.on_mocap(&stamped(mocap(), woke + MS), woke + MS);
+    let (cmd, status) = n.tick(woke + MS);
+    assert_eq!(status.flags & STOP, 0, "flags {:#x}", status.flags);
+    assert_eq!(cmd.reason, hrc::JointVelocityCommand::REASON_TRACKING);
+}
+
+#[test]
+fn a_robot_or_mocap_that_restarts_or_changes_source_drops_the_task_until_it_is_issued_again() {
+    type Restart = fn(&mut ControllerNode, i64);
+    let restarts: [(&str, Restart); 5] = [
+        ("the robot's controller time went back", |n, t| {
+            n.on_state(&stamped(hrc::Ur10eState { controller_time_s: -5.0, ..state(10_000, HOME) }, t), t)
+        }),
+        ("states missing for 1.2 s", |n, t| n.on_state(&stamped(state(10_000, HOME), t + 1_200_000), t + 1_200_000)),
+        ("the state sequence went back", |n, t| n.on_state(&stamped(state(1, HOME), t), t)),
+        ("another robot source", |n, t| {
+            let mut s = stamped(state(10_000, HOME), t);
+            s.auth.sender_id = 99;
+            n.on_state(&s, t)
+        }),
+        ("another mocap source", |n, t| {
+            let mut m = stamped(mocap(), t);
+            m.auth.sender_id = 99;
+            n.on_mocap(&m, t)
+        }),
+    ];
+    for (what, restart) in restarts {
+        let mut n = node();
+        n.on_task(&task(5, [-0.6, -0.4, 0.1])).expect("valid");
+        let (t, _) = follow(&mut n, 0, 1, 20);
+        restart(&mut n, t + 2 * MS);
+        n.on_state(&stamped(state(20_000, HOME), t + 2 * MS), t + 2 * MS);
+        let (cmd, status) = n.tick(t + 2 * MS);
+        assert_eq!(status.task_id, 0, "{what}: the task is dropped");
+        assert_ne!(status.flags & hrc::ControlStatus::FLAG_TASK_DROPPED, 0, "{what}");
+        assert!(
+            status.message.contains("restarted") || status.message.contains("missing"),
+            "{what}: {}",
+            status.message
+        );
+        assert_eq!(cmd.task_id, 0);
+        assert!(n.task().goal_world_m.is_none(), "{what}: it holds");
+        // Issued again: it moves.
+        n.on_task(&task(6, [-0.6, -0.4, 0.1])).expect("valid");
+        let (_, status) = n.tick(t + 2 * MS);
+        assert_eq!(status.flags & hrc::ControlStatus::FLAG_TASK_DROPPED, 0, "{what}");
+        assert_eq!(status.task_id, 6);
+    }
+}
+
+#[test]
+fn a_joint_that_does_not_follow_its_commands_stops_the_arm_until_the_next_task() {
+    let mut n = node();
+    n.on_task(&task(1, [-0.6, -0.4, 0.1])).expect("valid");
+    let (mut t, mut qd) = follow(&mut n, 0, 1, 100);
+    // A forged command moves joint 1 at 1 rad/s faster than the controller wants.
+    let mut fault_at = None;
+    for k in 0..100 {
+        t += 2 * MS;
+        let mut measured = qd;
+        measured[0] += 1.0;
+        n.on_state(&stamped(hrc::Ur10eState { qd_radps: measured, ..state(200 + k, HOME) }, t), t);
+        n.on_mocap(&stamped(mocap(), t), t);
+        let (cmd, status) = n.tick(t);
+        qd = cmd.qd_radps;
+        if status.flags & hrc::ControlStatus::FLAG_TRACKING_FAULT != 0 {
+            assert_eq!(cmd.qd_radps, [0.0; 6]);
+            assert_eq!(cmd.reason, hrc::JointVelocityCommand::REASON_FAULT_ZERO);
+            assert!(
+                status.message.contains("joint 1") && status.message.contains("does not follow"),
+                "{}",
+                status.message
+            );
+            fault_at.get_or_insert(k);
+        } else {
+            assert!(fault_at.is_none(), "the fault is latched");
+        }
+    }
+    let k = fault_at.expect("a fault");
+    // The bound is 0.05 s: 25 periods, and at most two more.
+    assert!((24..=27).contains(&k), "fault after {k} periods");
+    // Joint 1 behaves again: still held, until a new task.
+    let (t, _) = follow(&mut n, t + 2 * MS, 400, 10);
+    assert_ne!(n.tick(t).1.flags & hrc::ControlStatus::FLAG_TRACKING_FAULT, 0);
+    n.on_task(&task(2, [-0.6, -0.4, 0.1])).expect("valid");
+    assert_eq!(n.tick(t).1.flags & hrc::ControlStatus::FLAG_TRACKING_FAULT, 0);
+    assert_eq!(n.tick(t).0.reason, hrc::JointVelocityCommand::REASON_TRACKING);
+}
+
+#[test]
+fn a_following_arm_ramping_down_after_a_stop_is_no_fault() {
+    let mut n = node();
+    n.on_task(&task(1, [-0.6, -0.4, 0.1])).expect("valid");
+    let (mut t, qd) = follow(&mut n, 0, 1, 300);
+    assert!(qd.iter().any(|v| v.abs() > 0.1), "moving: {qd:?}");
+    // A stop: zero at once, the robot ramps down at 10 rad/s² over 100 ms and more.
+    n.on_task(&hrc::ActiveTask { task_id: 2, kind: hrc::ActiveTask::KIND_NONE, ..Default::default() }).expect("stop");
+    let mut measured = qd;
+    for k in 0..200 {
+        t += 2 * MS;
+        for v in &mut measured {
+            *v -= v.signum() * v.abs().min(10.0 * 0.002);
+        }
+        n.on_state(&stamped(hrc::Ur10eState { qd_radps: measured, ..state(1000 + k, HOME) }, t), t);
+        n.on_mocap(&stamped(mocap(), t), t);
+        let (_, status) = n.tick(t);
+        assert_eq!(status.flags & hrc::ControlStatus::FLAG_TRACKING_FAULT, 0, "after {k} periods: {}", status.message);
+    }
+}
+
+#[test]
+fn a_protective_stop_fails_the_motion_and_holds_until_the_next_task() {
+    let mut n = node();
+    n.on_task(&task(1, [-0.6, -0.4, 0.1])).expect("valid");
+    let (t, _) = follow(&mut n, 0, 1, 20);
+    let stopped = hrc::Ur10eState { safety_mode: hrc::Ur10eState::SAFETY_MODE_PROTECTIVE_STOP, ..state(100, HOME) };
+    n.on_state(&stamped(stopped, t + 2 * MS), t + 2 * MS);
+    let (cmd, status) = n.tick(t + 2 * MS);
+    assert_ne!(status.flags & hrc::ControlStatus::FLAG_ROBOT_STOPPED, 0);
+    assert_eq!(cmd.qd_radps, [0.0; 6]);
+    assert_eq!(cmd.reason, hrc::JointVelocityCommand::REASON_FAULT_ZERO);
+    assert!(status.message.contains("protective stop"), "{}", status.message);
+    // Normal again: the failed motion stays failed.
+    let normal = hrc::Ur10eState { safety_mode: hrc::Ur10eState::SAFETY_MODE_NORMAL, ..state(101, HOME) };
+    n.on_state(&stamped(normal, t + 4 * MS), t + 4 * MS);
+    assert_ne!(n.tick(t + 4 * MS).1.flags & hrc::ControlStatus::FLAG_ROBOT_STOPPED, 0);
+    // A hold while stopped is flagged, not failed; after the stop it holds with the QP.
+    n.on_task(&hrc::ActiveTask {
+        task_id: 2,
+        kind: hrc::ActiveTask::KIND_HOLD,
+        speed_scale: 1.0,
+        ..Default::default()
+    })
+    .expect("hold");
+    let (t, _) = follow(&mut n, t + 6 * MS, 200, 3);
+    let (cmd, status) = n.tick(t);
+    assert_eq!(status.flags & hrc::ControlStatus::FLAG_ROBOT_STOPPED, 0, "{}", status.message);
+    assert_eq!(cmd.reason, hrc::JointVelocityCommand::REASON_TRACKING);
+}
+
+#[test]
+fn a_jumping_pose_and_a_source_clock_far_off_hold_the_arm() {
+    let mut n = node();
+    n.on_task(&task(1, [-0.6, -0.4, 0.1])).expect("valid");
+    let (mut t, _) = follow(&mut n, 0, 1, 20);
+    // A second source says the TurtleBot is parked a metre away, every other frame.
+    let parked = hrc_control::mocap_frame(&[("turtlebot", [-1.05, 1.55, 0.096]), ("operator_hand", [-1.35, 0.9, 0.3])]);
+    for k in 0..20 {
+        t += 2 * MS;
+        n.on_state(&stamped(state(100 + k, HOME), t), t);
+        n.on_mocap(&stamped(if k % 2 == 0 { parked.clone() } else { mocap() }, t), t);
+        let (cmd, status) = n.tick(t);
+        assert_ne!(status.flags & hrc::ControlStatus::FLAG_MOCAP_IMPLAUSIBLE, 0, "frame {k}");
+        assert_eq!(cmd.qd_radps, [0.0; 6]);
+    }
+    // One source again: moving after the poses agree for 100 ms.
+    let (t, _) = follow(&mut n, t + 2 * MS, 200, 60);
+    assert_eq!(n.tick(t).1.flags & hrc::ControlStatus::FLAG_MOCAP_IMPLAUSIBLE, 0);
+    // States stamped by a clock a second behind this one.
+    let mut n = node();
+    n.on_task(&task(1, [-0.6, -0.4, 0.1])).expect("valid");
+    n.on_state(&stamped(state(1, HOME), 0), 1_000_000);
+    n.on_mocap(&stamped(mocap(), 1_000_000), 1_000_000);
+    let (cmd, status) = n.tick(1_000_000);
+    assert_ne!(status.flags & hrc::ControlStatus::FLAG_SOURCE_CLOCK, 0);
+    assert!(status.message.contains("synchronise"), "{}", status.message);
+    assert_eq!(cmd.qd_radps, [0.0; 6]);
 }

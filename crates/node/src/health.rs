@@ -67,6 +67,8 @@ fn host_name() -> String {
 struct StreamSlot {
     meta: OnceLock<(&'static str, Direction)>,
     count: AtomicU64,
+    refused: AtomicU64,
+    second_source: AtomicU64,
 }
 
 #[derive(Debug, Default)]
@@ -134,10 +136,26 @@ pub struct HealthSnapshot {
     pub detail: String,
     /// When the loop last ran, µs (0: not yet).
     pub heartbeat_utime: i64,
-    /// (channel, direction, count) per stream.
-    pub streams: Vec<(&'static str, Direction, u64)>,
+    /// Per stream.
+    pub streams: Vec<StreamCount>,
     /// (name, value) per counter.
     pub counters: Vec<(&'static str, u64)>,
+}
+
+/// One stream of a [`HealthSnapshot`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StreamCount {
+    /// The channel.
+    pub channel: &'static str,
+    /// Read or written.
+    pub direction: Direction,
+    /// Messages taken or sent.
+    pub count: u64,
+    /// Messages its guard dropped: unsigned, a bad MAC, replayed, too old or too new,
+    /// under a sender id two sources share.
+    pub refused: u64,
+    /// Messages its guard dropped as coming from a second source.
+    pub second_source: u64,
 }
 
 fn state_index(s: NodeState) -> u8 {
@@ -212,6 +230,15 @@ impl Health {
     pub fn count_n(&self, s: Stream, n: u64) {
         if let Some(slot) = self.streams.get(s.0) {
             slot.count.fetch_add(n, Ordering::Relaxed);
+        }
+    }
+
+    /// Takes the totals of an input stream's guard (`Subscription::guard_stats`), so
+    /// that its status reports what was refused; `None` (no guard) leaves them.
+    pub fn guarded(&self, s: Stream, stats: Option<hrc_bus::auth::GuardStats>) {
+        if let (Some(slot), Some(g)) = (self.streams.get(s.0), stats) {
+            slot.refused.store(g.unsigned + g.bad_mac + g.replayed + g.stale + g.spoofed, Ordering::Relaxed);
+            slot.second_source.store(g.second_source, Ordering::Relaxed);
         }
     }
 
@@ -314,7 +341,15 @@ impl Health {
         let n = self.n_streams.load(Ordering::Relaxed).min(MAX_STREAMS);
         let streams = self.streams[..n]
             .iter()
-            .filter_map(|s| s.meta.get().map(|(c, d)| (*c, *d, s.count.load(Ordering::Relaxed))))
+            .filter_map(|s| {
+                s.meta.get().map(|(channel, direction)| StreamCount {
+                    channel,
+                    direction: *direction,
+                    count: s.count.load(Ordering::Relaxed),
+                    refused: s.refused.load(Ordering::Relaxed),
+                    second_source: s.second_source.load(Ordering::Relaxed),
+                })
+            })
             .collect();
         let n = self.n_counters.load(Ordering::Relaxed).min(MAX_COUNTERS);
         let counters = self.counters[..n]
@@ -353,7 +388,17 @@ mod tests {
         h.ready();
         assert_eq!((h.state(), h.detail().as_str()), (NodeState::Failed, "bus"));
         let snap = h.snapshot();
-        assert_eq!(snap.streams, vec![("HRC_UR10E_STATE", Direction::In, 3)]);
+        let want = StreamCount {
+            channel: "HRC_UR10E_STATE",
+            direction: Direction::In,
+            count: 3,
+            refused: 0,
+            second_source: 0,
+        };
+        assert_eq!(snap.streams, vec![want]);
+        let g = hrc_bus::auth::GuardStats { bad_mac: 2, replayed: 1, second_source: 4, ..Default::default() };
+        h.guarded(s, Some(g));
+        assert_eq!((h.snapshot().streams[0].refused, h.snapshot().streams[0].second_source), (3, 4));
         assert_eq!(snap.counters, vec![("refused", 5)]);
     }
 
@@ -366,6 +411,6 @@ mod tests {
         }
         let snap = h.snapshot();
         assert_eq!(snap.streams.len(), MAX_STREAMS);
-        assert!(snap.streams.iter().all(|(_, _, n)| *n == 1));
+        assert!(snap.streams.iter().all(|s| s.count == 1));
     }
 }

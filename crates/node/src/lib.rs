@@ -233,6 +233,18 @@ impl NodeContext {
         Guard::new(self.key.clone())
     }
 
+    /// Subscribes to an authenticated stream that must have one source: messages of the
+    /// first sender are taken, a second sender's are refused and counted
+    /// (`Subscription::guard_stats`) until the first has been silent for
+    /// [`SOURCE_SWITCH_US`]. The robot side follows one controller this way.
+    pub fn subscribe_one_source<T: Message>(
+        &self,
+        channel: &str,
+        queue_len: usize,
+    ) -> Result<hrc_bus::Subscription<T>, BusError> {
+        self.lcm.subscribe_guarded::<T>(channel, queue_len, self.guard().one_source(SOURCE_SWITCH_US))
+    }
+
     /// Publishes `msg`, stamped with this node's sender id (and MAC) on an authenticated
     /// channel.
     pub fn publish<T: Message>(&self, channel: &str, msg: &T) -> Result<(), BusError> {

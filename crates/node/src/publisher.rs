@@ -57,14 +57,14 @@ impl StatusPublisher {
                 .streams
                 .iter()
                 .enumerate()
-                .map(|(i, (_, _, n))| match memo.counts.get(i) {
+                .map(|(i, st)| match memo.counts.get(i) {
                     Some(before) if dt_s > 0.0 && memo.counted_utime > 0 => {
-                        (n.saturating_sub(*before) as f64 / dt_s) as f32
+                        (st.count.saturating_sub(*before) as f64 / dt_s) as f32
                     }
                     _ => 0.0,
                 })
                 .collect();
-            memo.counts = snap.streams.iter().map(|(_, _, n)| *n).collect();
+            memo.counts = snap.streams.iter().map(|st| st.count).collect();
             memo.counted_utime = now_utime;
         }
         let loop_age_us = if snap.heartbeat_utime > 0 { (now_utime - snap.heartbeat_utime).max(0) } else { -1 };
@@ -79,11 +79,13 @@ impl StatusPublisher {
             .streams
             .iter()
             .zip(&memo.rates)
-            .map(|((channel, dir, n), rate)| hrc::NodeStream {
-                channel: (*channel).to_owned(),
-                output: *dir == Direction::Out,
+            .map(|(st, rate)| hrc::NodeStream {
+                channel: st.channel.to_owned(),
+                output: st.direction == Direction::Out,
                 rate_hz: *rate,
-                count: i64::try_from(*n).unwrap_or(i64::MAX),
+                count: i64::try_from(st.count).unwrap_or(i64::MAX),
+                refused: i64::try_from(st.refused).unwrap_or(i64::MAX),
+                second_source: i64::try_from(st.second_source).unwrap_or(i64::MAX),
             })
             .collect();
         let counters: Vec<hrc::NodeCounter> = snap

@@ -351,6 +351,14 @@ impl ScriptEmulator {
         })
     }
 
+    /// The simulated controller's own thread did not run since its previous cycle (its
+    /// host did not schedule it). A real controller's clock never stops, so the peer
+    /// could not have answered cycles that did not happen: the watchdog's window starts
+    /// again at `now`, and the peer has the whole window to write the register again.
+    pub fn resume_after_pause(&mut self, now: Instant) {
+        self.started_at = self.started_at.max(now);
+    }
+
     /// Whether the program still runs.
     pub fn running(&self) -> bool {
         self.last.stopped.is_none()

@@ -188,6 +188,17 @@ fn emulator_stops_on_watchdog_bad_commands_and_bad_values() {
     assert_eq!(emu.tick(&regs, ms(24)).stopped, Some(StopReason::Watchdog), "stays stopped");
     assert!(!emu.running());
 
+    // A controller that was itself paused (its thread not scheduled for 29 ms) does not
+    // blame the peer for the cycles that did not run; the window starts again.
+    let mut emu = ScriptEmulator::new(config(), t0).expect("emulator");
+    let mut regs = InputRegisters::default();
+    feed(&mut regs, ms(1), command::HOLD, [0.0; 6], 1.0);
+    assert_eq!(emu.tick(&regs, ms(2)).stopped, None);
+    emu.resume_after_pause(ms(31));
+    assert_eq!(emu.tick(&regs, ms(31)).stopped, None);
+    assert_eq!(emu.tick(&regs, ms(51)).stopped, None);
+    assert_eq!(emu.tick(&regs, ms(52)).stopped, Some(StopReason::Watchdog), "no write within the new window");
+
     // Writes from before the program started do not feed the watchdog.
     let mut emu = ScriptEmulator::new(config(), ms(100)).expect("emulator");
     assert_eq!(emu.tick(&regs, ms(110)).stopped, None);

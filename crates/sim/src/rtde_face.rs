@@ -60,9 +60,19 @@ pub struct SimRtdeRobot {
     emulator: Option<ScriptEmulator>,
     apply_commands: bool,
     safety_mode: i32,
+    /// The protective stop was the plant's (a contact), not set from outside.
+    contact_stop: bool,
     sample: OutputSample,
     last_tcp: Option<(f64, [f64; 6])>,
+    /// When the previous control period ran (wall clock).
+    last_step: Option<Instant>,
+    /// Periods after which the simulator's thread had not run for [`PAUSE`].
+    pauses: u64,
 }
+
+/// A gap between two control periods after which the simulated controller counts as
+/// paused (its thread was not scheduled): five 2 ms periods.
+const PAUSE: std::time::Duration = std::time::Duration::from_millis(10);
 
 impl std::fmt::Debug for SimRtdeRobot {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -133,8 +143,11 @@ impl SimRtdeRobot {
             emulator: None,
             apply_commands,
             safety_mode: codes::SAFETY_MODE_NORMAL,
+            contact_stop: false,
             sample,
             last_tcp: None,
+            last_step: None,
+            pauses: 0,
         })
     }
 
@@ -146,6 +159,12 @@ impl SimRtdeRobot {
     /// The program upload address, if served.
     pub fn script_addr(&self) -> Option<SocketAddr> {
         self.script_addr
+    }
+
+    /// How many times the simulator's thread was found not to have run for five control
+    /// periods (the program's watchdog window then started again).
+    pub fn pauses(&self) -> u64 {
+        self.pauses
     }
 
     /// The server (connections, statistics).
@@ -188,6 +207,16 @@ impl SimRtdeRobot {
                     text.len()
                 );
                 self.emulator = None;
+            }
+        }
+        // A simulator thread that was not scheduled is a paused controller, not a silent
+        // peer: the bridge answers the samples it is sent and none were sent meanwhile.
+        let paused = self.last_step.is_some_and(|t| now.saturating_duration_since(t) > PAUSE);
+        self.last_step = Some(now);
+        if paused {
+            self.pauses += 1;
+            if let Some(e) = self.emulator.as_mut() {
+                e.resume_after_pause(now);
             }
         }
         // The program reads the registers in place (no copy of the table every period).
@@ -274,6 +303,16 @@ fn accept_programs(listener: &TcpListener, uploads: &Mutex<Vec<String>>, stop: &
 /// One control period of the simulated robot's RTDE face: publishes what `plant`
 /// measures and, with `apply_commands`, makes the plant follow the uploaded program.
 pub fn serve_rtde(robot: &mut SimRtdeRobot, plant: &mut hrc_twin::Plant, apply_commands: bool) {
+    // A contact puts the robot in a protective stop; its RTDE face reports it and the
+    // program's commands are not applied (as a UR10e's).
+    let stopped = plant.in_protective_stop();
+    if stopped && !robot.contact_stop {
+        robot.contact_stop = true;
+        robot.set_safety_mode(codes::SAFETY_MODE_PROTECTIVE_STOP);
+    } else if !stopped && robot.contact_stop {
+        robot.contact_stop = false;
+        robot.set_safety_mode(codes::SAFETY_MODE_NORMAL);
+    }
     let s = plant.measured_state();
     let m = RobotSample { time_s: s.time_s, q_rad: s.q_rad, qd_radps: s.qd_radps, tcp_pose_base: s.tcp_pose_base };
     let cmd = robot.step(&m, Instant::now());

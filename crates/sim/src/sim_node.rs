@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use hrc_bus::now_utime;
 use hrc_msgs::{channels, hrc};
-use hrc_node::{Direction, NodeContext, SOURCE_SWITCH_US, Stream};
+use hrc_node::{Direction, NodeContext, Stream};
 use hrc_twin::TwinError;
 use hrc_twin::plant::Plant;
 
@@ -103,13 +103,8 @@ pub fn run_sim(
     if !cfg.robot_on_bus && cfg.pace != Pace::RealTime {
         return Err(TwinError::Config { field: "robot_on_bus = false needs real-time pacing", value: 0.0 });
     }
-    let commands = lcm
-        .subscribe_guarded::<hrc::JointVelocityCommand>(
-            channels::JOINT_VELOCITY_COMMAND,
-            64,
-            ctx.guard().one_source(SOURCE_SWITCH_US),
-        )
-        .map_err(bus)?;
+    let commands =
+        ctx.subscribe_one_source::<hrc::JointVelocityCommand>(channels::JOINT_VELOCITY_COMMAND, 64).map_err(bus)?;
     let h = &ctx.health;
     // Only what it really reads and writes on the bus is reported.
     let in_cmd = if cfg.robot_on_bus { h.stream(channels::JOINT_VELOCITY_COMMAND, Direction::In) } else { NOT_ON_BUS };
@@ -159,7 +154,14 @@ pub fn run_sim(
             stats.expired_commands += 1;
             return;
         }
-        plant.command(c.qd_radps, (c.valid_until_utime - c.utime).max(0) as f64 * 1e-6);
+        // As the UR bridge: a command may not claim to hold for longer than a dead
+        // controller's may (a forged one valid for an hour is refused).
+        let valid_s = (c.valid_until_utime - c.utime).max(0) as f64 * 1e-6;
+        if valid_s > hrc_bridge::ur::MAX_VALIDITY_S {
+            stats.expired_commands += 1;
+            return;
+        }
+        plant.command(c.qd_radps, valid_s);
         stats.commands += 1;
     };
     while !ctx.shutdown.is_set() && cfg.duration_s.is_none_or(|d| plant.time_s() < d) {
@@ -171,6 +173,12 @@ pub fn run_sim(
         seq += 1;
         state.utime = cfg.pace.stamp(plant);
         state.seq = seq;
+        // After an arm contact the simulated robot is in a protective stop, as a UR10e.
+        state.safety_mode = if plant.in_protective_stop() {
+            hrc::Ur10eState::SAFETY_MODE_PROTECTIVE_STOP
+        } else {
+            hrc::Ur10eState::SAFETY_MODE_NORMAL
+        };
         state.q_rad = s.q_rad;
         state.qd_radps = s.qd_radps;
         state.tcp_pose_base = s.tcp_pose_base;
@@ -236,6 +244,7 @@ pub fn run_sim(
                 h.recovered();
             }
         }
+        h.guarded(in_cmd, commands.guard_stats());
         if let Some(g) = commands.guard_stats() {
             if g.second_source > reported_second {
                 h.add(refused, g.second_source - reported_second);

@@ -48,6 +48,8 @@ pub enum TwinError {
         /// Its value.
         value: f64,
     },
+    /// The cell configuration does not fit the scene (the field is named).
+    Configuration(hrc_config::ConfigError),
     /// The bus failed.
     Bus(hrc_bus::BusError),
     /// The CBF controller could not be built.
@@ -69,6 +71,7 @@ impl std::fmt::Display for TwinError {
             }
             TwinError::Model { source_name, message } => write!(f, "cannot load {source_name}: {message}"),
             TwinError::Bus(e) => write!(f, "bus: {e}"),
+            TwinError::Configuration(e) => write!(f, "{e}"),
             TwinError::Cbf(e) => write!(f, "CBF-QP: {e}"),
             TwinError::MissingName { kind, name } => write!(f, "the model has no {kind} named {name:?}"),
             TwinError::Config { field, value } => write!(f, "{field} = {value} is out of range"),

@@ -197,6 +197,10 @@ pub struct Plant {
     active: Option<(f64, [f64; 6])>,
     /// Integral of the joint velocity error, rad.
     servo_integral_rad: [f64; 6],
+    /// Whether each geom belongs to the arm.
+    geom_is_arm: Vec<bool>,
+    /// In a protective stop until this simulation time, s (`NEG_INFINITY`: not).
+    protective_stop_until_s: f64,
     /// Physics steps per control period.
     substeps: usize,
     cfg: PlantConfig,
@@ -205,6 +209,9 @@ pub struct Plant {
 
 /// The UR10e controller's period (RTDE at 500 Hz), s.
 pub const UR_PERIOD_S: f64 = 0.002;
+
+/// How long the simulated robot stays in a protective stop after its last arm contact, s.
+pub const PROTECTIVE_STOP_S: f64 = 1.0;
 
 /// Integral gain of the robot's joint velocity servo, 1/s (time constant 0.1 s).
 pub const SERVO_INTEGRAL_GAIN_PER_S: f64 = 10.0;
@@ -245,6 +252,9 @@ impl Plant {
             model.dof_damping_mut()[d] *= cfg.damping_scale;
         }
         let substeps = crate::substeps(cfg.period_s, model.ffi().opt.timestep)?;
+        let geom_is_arm = (0..model.ffi().ngeom as usize)
+            .map(|g| is_arm_body(&model, model.geom_bodyid()[g] as usize, index.shoulder))
+            .collect();
         let mut data = MjData::new(Box::new(model));
         if data.model().ffi().nkey > 0 {
             let _ = data.reset_keyframe(0);
@@ -262,6 +272,8 @@ impl Plant {
             pending: VecDeque::new(),
             active: None,
             servo_integral_rad: [0.0; 6],
+            geom_is_arm,
+            protective_stop_until_s: f64::NEG_INFINITY,
             substeps,
             cfg,
             rng,
@@ -304,6 +316,8 @@ impl Plant {
             self.pending.pop_front();
         }
         let qd = match self.active {
+            // A protective stop holds the arm whatever it is commanded.
+            _ if self.protective_stop(now) => [0.0; 6],
             Some((until, qd)) if until >= now => qd,
             _ => [0.0; 6],
         };
@@ -317,6 +331,31 @@ impl Plant {
             self.data.ctrl_mut()[self.index.actuator[i]] = self.index.servo(i, ctrl, qd_true[i]);
         }
         self.data.step();
+        if self.arm_in_contact() {
+            // As a UR10e does on a collision: a protective stop. The real robot waits
+            // for an unlock on the pendant or the dashboard; the simulated one unlocks
+            // itself PROTECTIVE_STOP_S after its last contact.
+            self.protective_stop_until_s = self.time_s() + PROTECTIVE_STOP_S;
+        }
+    }
+
+    /// Whether the arm touches anything (no allocation: checked every physics step).
+    pub fn arm_in_contact(&self) -> bool {
+        self.data.contact().iter().any(|c| {
+            let [a, b] = [self.geom_is_arm[c.geom[0] as usize], self.geom_is_arm[c.geom[1] as usize]];
+            a != b
+        })
+    }
+
+    /// Whether the simulated robot is in a protective stop at `time_s` (after a contact):
+    /// it holds still and reports it in its safety mode.
+    pub fn protective_stop(&self, time_s: f64) -> bool {
+        time_s < self.protective_stop_until_s
+    }
+
+    /// Whether it is in a protective stop now.
+    pub fn in_protective_stop(&self) -> bool {
+        self.protective_stop(self.time_s())
     }
 
     fn gauss(&mut self) -> f64 {

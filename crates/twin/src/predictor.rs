@@ -250,11 +250,8 @@ impl Predictor {
             .map(|g| model.id_to_name(MjtObjBase::mjOBJ_GEOM, g).map_or_else(|| format!("geom{g}"), str::to_owned))
             .collect();
         // Every configured body must be a mocap body of the scene.
-        for name in cfg.tracked_bodies() {
-            if index.mocap_id(name).is_none() {
-                return Err(TwinError::MissingName { kind: "mocap body".into(), name: name.to_owned() });
-            }
-        }
+        let scene_bodies: Vec<&str> = index.mocap.iter().map(|(n, _)| n.as_str()).collect();
+        cfg.check_bodies(&scene_bodies).map_err(TwinError::Configuration)?;
         let template = cbf_controller(&cfg, robot).map_err(TwinError::Cbf)?;
         Ok(Predictor {
             twin: TwinModel { model, index, geom_is_arm, geom_names, substeps },

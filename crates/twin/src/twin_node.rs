@@ -10,8 +10,8 @@
 use std::time::Duration;
 
 use hrc_bus::now_utime;
-use hrc_config::{BodyTracker, CellConfig, Clock};
-use hrc_control::{body_sample, task_from_msg};
+use hrc_config::{BodyTracker, CellConfig, Clock, SourceClock};
+use hrc_control::{body_sample, capture_latency_us, task_from_msg};
 use hrc_msgs::{channels, hrc};
 use hrc_node::{Direction, NodeContext};
 
@@ -22,6 +22,11 @@ use crate::predictor::{BodyState, PredictError, Prediction, PredictionSpec, Pred
 #[derive(Debug, Clone)]
 pub struct TwinSync {
     state_utime: Option<i64>,
+    /// The clocks of the state and mocap sources, with the sender each follows.
+    state_clock: (SourceClock, i64),
+    mocap_clock: (SourceClock, i64),
+    /// A source whose clock is too far off, and why.
+    clock_fault: Option<String>,
     q_rad: [f64; 6],
     qd_radps: [f64; 6],
     bodies: Vec<BodyTracker>,
@@ -35,30 +40,75 @@ impl TwinSync {
         let ages = (0..cfg.tracked_bodies().count()).map(|k| cfg.max_body_age_s(k)).collect();
         TwinSync {
             state_utime: None,
+            state_clock: (SourceClock::new(), 0),
+            mocap_clock: (SourceClock::new(), 0),
+            clock_fault: None,
             q_rad: [0.0; 6],
             qd_radps: [0.0; 6],
-            bodies: cfg.tracked_bodies().map(BodyTracker::new).collect(),
+            bodies: BodyTracker::for_cell(cfg),
             max_state_age_s: f64::from(cfg.watchdog.state_timeout_periods) * cfg.cbf.dt_s * 10.0,
             max_body_age_s: ages,
         }
     }
 
-    /// Takes a UR10e state (ignored if not finite).
+    /// Takes a UR10e state that arrived at `now_utime` (ignored if not finite or older
+    /// than the newest); its time is its own stamp on this clock, as the controller
+    /// takes it.
     pub fn on_state(&mut self, s: &hrc::Ur10eState, now_utime: i64) {
+        let Some(sampled) =
+            Self::sampled(&mut self.state_clock, &mut self.clock_fault, s.utime, s.auth.sender_id, now_utime)
+        else {
+            return;
+        };
+        // Only a newer state is taken.
+        if self.state_utime.is_some_and(|t| sampled < t) {
+            return;
+        }
         if s.q_rad.iter().chain(s.qd_radps.iter()).all(|v| v.is_finite()) {
             self.q_rad = s.q_rad;
             self.qd_radps = s.qd_radps;
-            self.state_utime = Some(now_utime);
+            self.state_utime = Some(sampled);
         }
     }
 
-    /// Takes a mocap frame: bodies by name, velocity from successive positions
-    /// ([`BodyTracker`], the controller's own tracker). Lost or non-finite bodies are not
-    /// updated.
+    /// Takes a mocap frame that arrived at `now_utime`: bodies by name, velocity from
+    /// successive positions ([`BodyTracker`], the controller's own tracker). Lost,
+    /// non-finite or out-of-bounds bodies are not updated: the last valid pose stays and
+    /// ages.
     pub fn on_mocap(&mut self, f: &hrc::MocapFrame, now_utime: i64) {
+        let Some(sampled) =
+            Self::sampled(&mut self.mocap_clock, &mut self.clock_fault, f.utime, f.auth.sender_id, now_utime)
+        else {
+            return;
+        };
+        let sampled = sampled - capture_latency_us(f);
         for b in &f.bodies {
             if let Some(t) = self.bodies.iter_mut().find(|t| t.name == b.name) {
-                t.update(now_utime, &body_sample(b));
+                t.update(sampled, &body_sample(b));
+            }
+        }
+    }
+
+    /// A sample's time on this clock from its stamp (the clock restarts with a new
+    /// sender); `None` when the source's clock is too far off.
+    fn sampled(
+        clock: &mut (SourceClock, i64),
+        fault: &mut Option<String>,
+        stamp: i64,
+        sender: i64,
+        now_utime: i64,
+    ) -> Option<i64> {
+        if clock.1 != sender {
+            *clock = (SourceClock::new(), sender);
+        }
+        match clock.0.local(stamp, now_utime) {
+            Ok(t) => {
+                *fault = None;
+                Some(t)
+            }
+            Err(e) => {
+                *fault = Some(format!("a source's clock is off: {e}"));
+                None
             }
         }
     }
@@ -75,6 +125,12 @@ impl TwinSync {
 
     /// What is stale now, or `None` if the twin is in sync.
     pub fn staleness(&self, now_utime: i64) -> Option<String> {
+        if let Some(f) = &self.clock_fault {
+            return Some(f.clone());
+        }
+        if let Some(b) = self.bodies.iter().find(|b| !b.settled(now_utime)) {
+            return Some(format!("the position of the {} jumps faster than it can move", b.name.replace('_', " ")));
+        }
         let age = self.state_age_s(now_utime);
         if age > self.max_state_age_s {
             return Some(if age.is_finite() {
@@ -269,8 +325,9 @@ pub fn run_twin(ctx: &NodeContext, predictor: &Predictor, clock: Clock) -> Resul
     // On simulated time the plant may run far ahead of this loop's wake-ups; nothing may
     // be dropped, or the tracked velocities would depend on thread timing.
     let depth = if clock == Clock::State { 1 << 16 } else { 64 };
-    let states = lcm.subscribe_guarded::<hrc::Ur10eState>(channels::UR10E_STATE, depth, ctx.guard()).map_err(bus)?;
-    let mocap = lcm.subscribe_guarded::<hrc::MocapFrame>(channels::MOCAP, depth, ctx.guard()).map_err(bus)?;
+    // One source each, as the controller takes them.
+    let states = ctx.subscribe_one_source::<hrc::Ur10eState>(channels::UR10E_STATE, depth).map_err(bus)?;
+    let mocap = ctx.subscribe_one_source::<hrc::MocapFrame>(channels::MOCAP, depth).map_err(bus)?;
     let requests = lcm.subscribe::<hrc::PredictionRequest>(channels::PREDICTION_REQUEST, 64).map_err(bus)?;
     let h = &ctx.health;
     let (in_state, in_mocap, in_req, out_result) = (
@@ -293,6 +350,8 @@ pub fn run_twin(ctx: &NodeContext, predictor: &Predictor, clock: Clock) -> Resul
         // messages were published.
         let mut now = now_utime();
         h.beat(now);
+        h.guarded(in_state, states.guard_stats());
+        h.guarded(in_mocap, mocap.guard_stats());
         pending_states.clear();
         while let Some(s) = states.try_recv() {
             if let Ok(s) = s {

@@ -67,12 +67,12 @@ fn the_twin_answers_requests_on_the_bus() {
     assert!(!r.feasible);
     assert_eq!(r.reason_code, hrc::PredictionResult::REASON_STALE_TWIN);
     assert!(r.reason.contains("no robot state"), "{}", r.reason);
-    // Synced: the paper's blocked place gets alternatives.
-    let state = hrc::Ur10eState { q_rad: HOME_Q_RAD, utime: now_utime(), ..Default::default() };
-    lcm.publish(channels::UR10E_STATE, &state).expect("publish");
+    // Synced: the paper's blocked place gets alternatives. (A state is stamped when sent.)
+    let state = || hrc::Ur10eState { q_rad: HOME_Q_RAD, utime: now_utime(), ..Default::default() };
+    lcm.publish(channels::UR10E_STATE, &state()).expect("publish");
     lcm.publish(channels::MOCAP, &frame([-0.55, 0.22, 0.096])).expect("publish");
     std::thread::sleep(Duration::from_millis(10));
-    lcm.publish(channels::UR10E_STATE, &state).expect("publish");
+    lcm.publish(channels::UR10E_STATE, &state()).expect("publish");
     lcm.publish(channels::MOCAP, &frame([-0.55, 0.22, 0.096])).expect("publish");
     lcm.publish(channels::PREDICTION_REQUEST, &request(2, [-0.55, 0.45, 0.10])).expect("publish");
     let r = wait(2);
@@ -83,7 +83,7 @@ fn the_twin_answers_requests_on_the_bus() {
     assert!(a.feasible && a.d_min_m < 0.2 && a.explanation.contains("turtlebot"), "{a:?}");
     assert!(a.limits.iter().any(|l| l.name == "clearance:turtlebot" && l.relaxed));
     // A bad task is refused with the controller's reason.
-    lcm.publish(channels::UR10E_STATE, &state).expect("publish");
+    lcm.publish(channels::UR10E_STATE, &state()).expect("publish");
     lcm.publish(channels::MOCAP, &frame([-0.55, 0.22, 0.096])).expect("publish");
     lcm.publish(channels::PREDICTION_REQUEST, &request(3, [-3.0, 0.0, 0.1])).expect("publish");
     let r = wait(3);
@@ -100,13 +100,20 @@ fn sync_ages_and_velocity_estimates() {
     let cfg = CellConfig::default_cell().expect("cfg");
     let mut sync = TwinSync::new(&cfg);
     assert!(sync.staleness(0).is_some());
-    sync.on_state(&hrc::Ur10eState { q_rad: HOME_Q_RAD, ..Default::default() }, 0);
+    // Samples are stamped when sent and arrive at once.
+    let state = |t: i64| hrc::Ur10eState { q_rad: HOME_Q_RAD, utime: t, ..Default::default() };
+    let frame_at = |p: [f64; 3], t: i64| hrc::MocapFrame { utime: t, ..frame(p) };
+    sync.on_state(&state(0), 0);
     assert!(sync.staleness(1000).expect("mocap missing").contains("not been tracked"));
     for k in 0..20 {
         // The TurtleBot moves at 0.2 m/s along x, frames every 10 ms.
-        sync.on_mocap(&frame([-1.0 + 0.002 * k as f64, 0.5, 0.096]), k * 10_000);
+        sync.on_mocap(&frame_at([-1.0 + 0.002 * k as f64, 0.5, 0.096], k * 10_000), k * 10_000);
     }
-    sync.on_state(&hrc::Ur10eState { q_rad: HOME_Q_RAD, ..Default::default() }, 190_000);
+    sync.on_state(&state(190_000), 190_000);
+    // A state read late is as old as its stamp.
+    let mut late = sync.clone();
+    late.on_state(&state(120_000), 190_000);
+    assert_eq!(late.staleness(190_000), None, "the newer state stays in force");
     assert_eq!(sync.staleness(190_000), None);
     let snap = sync.snapshot();
     let tb = snap.bodies.iter().find(|b| b.name == "turtlebot").expect("tracked");
@@ -114,8 +121,15 @@ fn sync_ages_and_velocity_estimates() {
     assert!((sync.body_age_s("turtlebot", 200_000) - 0.01).abs() < 1e-9);
     assert!(sync.staleness(190_000 + 100_000).expect("stale").contains("ms old"));
     // Non-finite input does not enter the snapshot.
-    let mut bad = hrc::Ur10eState::default();
+    let mut bad = state(300_000);
     bad.q_rad[0] = f64::NAN;
     sync.on_state(&bad, 300_000);
+    // A bad mocap sample among good ones: the last valid pose stays, and only its age
+    // makes the twin stale (the controller does the same).
+    let mut bad = frame_at([f64::NAN, 0.5, 0.096], 195_000);
+    bad.bodies[0].position_m[0] = f64::NAN;
+    sync.on_mocap(&bad, 195_000);
+    let tb = sync.snapshot().bodies.into_iter().find(|b| b.name == "turtlebot").expect("tracked");
+    assert!(tb.position_m[0].is_finite() && tb.velocity_mps.iter().all(|v| v.is_finite()));
     assert_eq!(sync.snapshot().q_rad, HOME_Q_RAD);
 }
