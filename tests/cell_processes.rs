@@ -854,8 +854,10 @@ fn hostile_a_controller_stopped_for_a_second_computes_nothing_from_old_states() 
         }
     }
     cell.signal("controller", "CONT");
-    // Four seconds after: each tracking command's state, and how old it was.
-    let (mut tracking, mut from_old, mut oldest_us) = (0, 0, 0i64);
+    // Four seconds after: each tracking command's state, and how old it was. A command
+    // can arrive before the watch has read its (new) state, so the states are matched
+    // once all of them are in.
+    let mut tracking = Vec::new();
     let until = Instant::now() + Duration::from_secs(4);
     while Instant::now() < until {
         for s in watch.pump() {
@@ -863,25 +865,39 @@ fn hostile_a_controller_stopped_for_a_second_computes_nothing_from_old_states() 
         }
         while let Some(Ok(c)) = commands.try_recv() {
             let c = c.msg;
-            if c.utime < stopped || c.reason != hrc::JointVelocityCommand::REASON_TRACKING {
-                continue;
-            }
-            tracking += 1;
-            let age = c.utime - stamps.get(&c.state_seq).copied().unwrap_or(i64::MIN / 2);
-            oldest_us = oldest_us.max(age);
-            // The watchdog's 3 periods (6 ms) and the delivery of the state.
-            if age > 8_000 {
-                from_old += 1;
+            if c.utime >= stopped && c.reason == hrc::JointVelocityCommand::REASON_TRACKING {
+                tracking.push((c.utime, c.state_seq));
             }
         }
     }
+    std::thread::sleep(Duration::from_millis(100));
+    for s in watch.pump() {
+        stamps.insert(s.seq, s.utime);
+    }
+    let (mut from_old, mut unmatched, mut oldest_us) = (0, 0, 0i64);
+    for (utime, seq) in &tracking {
+        let Some(stamp) = stamps.get(seq) else {
+            unmatched += 1;
+            continue;
+        };
+        let age = utime - stamp;
+        oldest_us = oldest_us.max(age);
+        // The watchdog's 3 periods (6 ms) and the delivery of the state.
+        if age > 8_000 {
+            from_old += 1;
+        }
+    }
     println!(
-        "after SIGSTOP/SIGCONT of the controller: {tracking} tracking commands, {from_old} from a state older than 8 ms \
-         (oldest {:.1} ms)",
+        "after SIGSTOP/SIGCONT of the controller: {} tracking commands, {from_old} from a state older than 8 ms \
+         (oldest {:.1} ms), {unmatched} of a state the watch did not see",
+        tracking.len(),
         oldest_us as f64 * 1e-3
     );
-    assert!(tracking > 100, "the controller runs again");
+    assert!(tracking.len() > 100, "the controller runs again");
     assert_eq!(from_old, 0, "commands computed from old states");
+    // Every command names a state the robot sent (a command of a state nobody sent
+    // would be computed from nothing); the watch's queue holds four seconds of them.
+    assert_eq!(unmatched, 0, "commands of states the robot did not send");
     // The job goes on: the stalled motion was dropped, checked again and issued again.
     let summary = cell.operator_summary(Duration::from_secs(200));
     println!("after the stall: {summary}");

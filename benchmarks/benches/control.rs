@@ -68,14 +68,16 @@ fn controller_tick(c: &mut Criterion) {
             ControllerNode::new(CellConfig::default_cell().expect("valid"), ur10e_model().expect("urdf"), solver)
                 .expect("node");
         node.on_task(&scenario::task()).expect("valid task");
-        let mocap = scenario::mocap();
-        let mut i = 0;
-        let mut now = 0i64;
+        let (mut state, mut mocap) = (states[0].clone(), scenario::mocap());
+        let mut k = 0;
+        let mut now = 1_000_000i64;
         g.bench_function(name, |b| {
             b.iter(|| {
-                i = (i + 1) % states.len();
+                k += 1;
                 now += 2000;
-                node.on_state(&states[i], now);
+                scenario::restamp(&mut state, &states[k % states.len()], k, now);
+                scenario::restamp_mocap(&mut mocap, k, now);
+                node.on_state(&state, now);
                 node.on_mocap(&mocap, now);
                 black_box(node.tick(now).0.qd_radps[0])
             })

@@ -78,6 +78,12 @@ pub mod scenario {
 
     /// Joint positions along `n` ticks of an ideal closed-loop run towards [`GOAL`].
     pub fn trajectory(n: usize) -> Vec<Vector6<f64>> {
+        motion(n).into_iter().map(|(q, _)| q).collect()
+    }
+
+    /// Joint positions and the velocities that reached them along `n` ticks of an ideal
+    /// closed-loop run towards [`GOAL`].
+    fn motion(n: usize) -> Vec<(Vector6<f64>, Vector6<f64>)> {
         let cfg = CellConfig::default_cell().expect("shipped configuration");
         let mut ctl = cbf_controller(&cfg, ur10e_model().expect("urdf")).expect("params");
         let mut solver = solver_for(SolverChoice::ActiveSet, &ctl);
@@ -88,22 +94,42 @@ pub mod scenario {
             .map(|_| {
                 let out = ctl.step(&q, &task, &obstacles, Relaxation::Off, solver.as_mut());
                 q += out.qd_radps * cfg.cbf.dt_s;
-                q
+                (q, out.qd_radps)
             })
             .collect()
     }
 
-    /// States of the trajectory as the robot would publish them.
+    /// States of the trajectory as the robot would publish them: positions and the
+    /// velocities that reached them (an arm that follows its commands).
     pub fn states(n: usize) -> Vec<hrc::Ur10eState> {
-        trajectory(n)
+        motion(n)
             .iter()
             .enumerate()
-            .map(|(i, q)| hrc::Ur10eState {
+            .map(|(i, (q, qd))| hrc::Ur10eState {
                 seq: i as i64 + 1,
                 q_rad: std::array::from_fn(|j| q[j]),
+                qd_radps: std::array::from_fn(|j| qd[j]),
                 ..Default::default()
             })
             .collect()
+    }
+
+    /// Makes `state` the robot's `k`-th state (0-based), sent at `now_utime`: the pose of
+    /// `from` with a sequence number, a timestamp and a controller clock that move on as
+    /// a live stream's do (a controller judges ages and restarts from them, so a stream
+    /// replayed with its stamps as recorded would measure the stale-input path).
+    pub fn restamp(state: &mut hrc::Ur10eState, from: &hrc::Ur10eState, k: usize, now_utime: i64) {
+        state.q_rad = from.q_rad;
+        state.qd_radps = from.qd_radps;
+        state.seq = k as i64 + 1;
+        state.utime = now_utime;
+        state.controller_time_s = k as f64 * 0.002;
+    }
+
+    /// Makes `frame` the `k`-th mocap frame (0-based), sent at `now_utime`.
+    pub fn restamp_mocap(frame: &mut hrc::MocapFrame, k: usize, now_utime: i64) {
+        frame.seq = k as i64 + 1;
+        frame.utime = now_utime;
     }
 
     /// A mocap frame with the TurtleBot and the operator's hand.

@@ -185,8 +185,14 @@ fn within(field: &str, v: f64, lo: f64, hi: f64, closed: bool, unit: &str) -> Re
         Ok(())
     } else {
         let open = if closed { "[" } else { "(" };
-        Err(err(field, format!("must be in {open}{lo}, {hi}]{unit}, is {v}")))
+        Err(err(field, format!("must be in {open}{lo}, {hi}]{unit}, is {}", readable(v))))
     }
+}
+
+/// A value as a reader wants it in an error: plain when it is of an everyday size,
+/// in exponent form when it is not (1e308 rather than 309 digits).
+fn readable(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e7).contains(&v.abs()) { format!("{v:e}") } else { format!("{v}") }
 }
 
 /// Objects a configuration may name: each is a constraint row of the 500 Hz QP, so
@@ -449,7 +455,10 @@ mod tests {
             assert_ne!(text, DEFAULT_CELL_TOML, "{from}");
             let e = CellConfig::from_toml(&text, "t.toml").expect_err(to);
             assert_eq!(e.field, field, "{e}");
+            assert!(e.to_string().len() < 120, "the error is short enough to read: {e}");
         }
+        let e = CellConfig::from_toml(&DEFAULT_CELL_TOML.replacen("dt_s = 0.002", "dt_s = 1e308", 1), "t.toml");
+        assert!(e.expect_err("out of range").to_string().ends_with("is 1e308"));
         let ghost = DEFAULT_CELL_TOML.replace("body = \"operator_hand\"", "body = \"ghost\"");
         let c = CellConfig::from_toml(&ghost, "t.toml").expect("parses: the scene is not known here");
         let e = c.check_bodies(&["turtlebot", "operator_hand"]).expect_err("no such body");
