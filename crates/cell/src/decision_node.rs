@@ -195,13 +195,8 @@ impl DecisionNode {
             // Another controller took over (the first one died): what it did with the
             // motion so far is not known here, so the motion is held and issued again.
             self.task_seen = false;
-            let fb = ControlFeedback {
-                task_id: expected,
-                reached: false,
-                stalled: false,
-                rejected: None,
-                fault: Some(Fault::Interrupted("Another controller took over my move.".into())),
-            };
+            let fb =
+                ControlFeedback::fault(expected, Fault::Interrupted("Another controller took over my move.".into()));
             return self.feed(Event::Control(fb), now);
         }
         if moving && msg.task_id == expected && msg.flags & failing != 0 && self.fault_for != expected {
@@ -209,13 +204,7 @@ impl DecisionNode {
             // failed, whatever the arm's position says.
             self.fault_for = expected;
             self.task_seen = true;
-            let fb = ControlFeedback {
-                task_id: expected,
-                reached: false,
-                stalled: false,
-                rejected: None,
-                fault: Some(Fault::Contact(sentence(&msg.message))),
-            };
+            let fb = ControlFeedback::fault(expected, Fault::Contact(sentence(&msg.message)));
             return self.feed(Event::Control(fb), now);
         }
         if msg.task_id == expected && self.fault_for == expected && expected != 0 {
@@ -250,15 +239,10 @@ impl DecisionNode {
             // dropped the task when the robot restarted. The motion goes on only when it
             // is issued again.
             self.task_seen = false;
-            let fb = ControlFeedback {
-                task_id: expected,
-                reached: false,
-                stalled: false,
-                rejected: None,
-                fault: Some(Fault::Interrupted(
-                    "The controller stopped executing my move: it or the robot restarted.".into(),
-                )),
-            };
+            let fb = ControlFeedback::fault(
+                expected,
+                Fault::Interrupted("The controller stopped executing my move: it or the robot restarted.".into()),
+            );
             return self.feed(Event::Control(fb), now);
         } else if msg.flags & hrc::ControlStatus::FLAG_TASK_REJECTED != 0
             && expected != 0
@@ -268,13 +252,7 @@ impl DecisionNode {
             // before the new task was sent still carry an older refusal and do not count.
             self.rejected_for += 1;
             if self.rejected_for == 3 {
-                let fb = ControlFeedback {
-                    task_id: expected,
-                    reached: false,
-                    stalled: false,
-                    rejected: Some(msg.message.clone()),
-                    fault: None,
-                };
+                let fb = ControlFeedback::rejected(expected, msg.message.clone());
                 return self.feed(Event::Control(fb), now);
             }
         }
@@ -291,13 +269,7 @@ impl DecisionNode {
                 match &missing {
                     None => {}
                     Some(why) if now >= deadline => {
-                        let fb = ControlFeedback {
-                            task_id,
-                            reached: false,
-                            stalled: false,
-                            rejected: Some(why.clone()),
-                            fault: None,
-                        };
+                        let fb = ControlFeedback::rejected(task_id, why.clone());
                         out.extend(self.feed(Event::Control(fb), now));
                     }
                     Some(_) => self.waiting_moves.push((deadline, task_id)),

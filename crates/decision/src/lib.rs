@@ -189,6 +189,18 @@ pub struct ControlFeedback {
     pub fault: Option<Fault>,
 }
 
+impl ControlFeedback {
+    /// The motion of `task_id` ended by `fault`.
+    pub fn fault(task_id: i64, fault: Fault) -> ControlFeedback {
+        ControlFeedback { task_id, reached: false, stalled: false, rejected: None, fault: Some(fault) }
+    }
+
+    /// The controller refused the task `task_id`, for `why`.
+    pub fn rejected(task_id: i64, why: String) -> ControlFeedback {
+        ControlFeedback { task_id, reached: false, stalled: false, rejected: Some(why), fault: None }
+    }
+}
+
 /// Why a motion in force ended without reaching its goal, beyond a stall or a refusal.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Fault {
