@@ -43,38 +43,25 @@ fn parse_group(s: &str) -> Result<GroupSummary, String> {
     Ok(GroupSummary { name: name.to_owned(), count, sum, variance })
 }
 
-/// Splits one CSV line (RFC 4180 quoting, no line breaks inside fields).
-pub fn csv_fields(line: &str) -> Vec<String> {
-    let mut out = Vec::new();
-    let mut cur = String::new();
-    let mut quoted = false;
-    let mut chars = line.chars().peekable();
-    while let Some(c) = chars.next() {
-        match (c, quoted) {
-            ('"', true) if chars.peek() == Some(&'"') => {
-                cur.push('"');
-                chars.next();
-            }
-            ('"', q) => quoted = !q,
-            (',', false) => out.push(std::mem::take(&mut cur)),
-            (c, _) => cur.push(c),
-        }
-    }
-    out.push(cur);
-    out.into_iter().map(|f| f.trim().to_owned()).collect()
-}
-
-/// Groups from a CSV text: the values of `value_column` by `group_column`, in order of
-/// first appearance.
+/// Groups from a CSV text (RFC 4180, read by the `csv` crate: quoted fields may hold
+/// commas, quotes and line breaks; a UTF-8 byte-order mark is skipped; blank lines are
+/// skipped): the values of `value_column` by `group_column`, in order of first
+/// appearance. A row with another number of fields than the header, an empty group
+/// name or a value that is not a number is an error naming its line and column.
 pub fn groups_from_csv(
     text: &str,
     origin: &str,
     group_column: &str,
     value_column: &str,
 ) -> anyhow::Result<Vec<GroupSummary>> {
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-    let Some((_, header)) = lines.next() else { bail!("{origin}: the file is empty") };
-    let header = csv_fields(header);
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(text.as_bytes());
+    let line_of = |e: &csv::Error| e.position().map_or(String::new(), |p| format!(":{}", p.line()));
+    let header: Vec<String> = match reader.headers() {
+        Ok(h) if h.iter().any(|f| !f.is_empty()) => h.iter().map(str::to_owned).collect(),
+        Ok(_) => bail!("{origin}: the file is empty"),
+        Err(e) => bail!("{origin}{}: not a CSV file: {e}", line_of(&e)),
+    };
     let col = |name: &str| header.iter().position(|h| h == name);
     let missing: Vec<&str> = [group_column, value_column].into_iter().filter(|c| col(c).is_none()).collect();
     if !missing.is_empty() {
@@ -86,16 +73,28 @@ pub fn groups_from_csv(
     }
     let (gi, vi) = (col(group_column).unwrap_or(0), col(value_column).unwrap_or(0));
     let mut groups: Vec<(String, Vec<f64>)> = Vec::new();
-    for (n, line) in lines {
-        let f = csv_fields(line);
-        let (Some(g), Some(v)) = (f.get(gi), f.get(vi)) else {
-            bail!("{origin}:{}: the row has {} field(s), the header {}", n + 1, f.len(), header.len());
+    for row in reader.records() {
+        let row = match row {
+            Ok(r) => r,
+            Err(e) => match e.kind() {
+                csv::ErrorKind::UnequalLengths { pos, expected_len, len } => bail!(
+                    "{origin}:{}: the row has {len} field(s), the header {expected_len}",
+                    pos.as_ref().map_or(0, csv::Position::line)
+                ),
+                _ => bail!("{origin}{}: not a CSV file: {e}", line_of(&e)),
+            },
         };
-        let v: f64 =
-            v.parse().with_context(|| format!("{origin}:{}: {value_column} = {v:?} is not a number", n + 1))?;
+        let line = row.position().map_or(0, csv::Position::line);
+        let (g, v) = (&row[gi], &row[vi]);
+        if g.is_empty() {
+            bail!("{origin}:{line}: column {group_column} (column {}) is empty: every row needs a group", gi + 1);
+        }
+        let v: f64 = v
+            .parse()
+            .with_context(|| format!("{origin}:{line}: {value_column} = {v:?} (column {}) is not a number", vi + 1))?;
         match groups.iter_mut().find(|(name, _)| name == g) {
             Some((_, vals)) => vals.push(v),
-            None => groups.push((g.clone(), vec![v])),
+            None => groups.push((g.to_owned(), vec![v])),
         }
     }
     groups
@@ -178,18 +177,29 @@ mod tests {
 
     #[test]
     fn csv_quoting_and_grouping() {
-        assert_eq!(csv_fields(r#"a,"b,c","d ""e""",f"#), ["a", "b,c", "d \"e\"", "f"]);
         let text = "seed,mode,job_time_s\n1,one-way,110\n2,\"bidirectional\",95\n3,one-way,118\n\n4,bidirectional,97\n";
         let g = groups_from_csv(text, "runs.csv", "mode", "job_time_s").expect("valid");
         assert_eq!(g.len(), 2);
         assert_eq!((g[0].name.as_str(), g[0].count, g[0].sum), ("one-way", 2, 228.0));
         assert_eq!((g[1].name.as_str(), g[1].count, g[1].sum), ("bidirectional", 2, 192.0));
+        // A byte-order mark, and quoted fields with a comma, a quote and a line break.
+        let text = "\u{feff}note,mode,t\n\"a, \"\"b\"\"\nc\",x,1\nplain,x,3\n\"\",y,2\n,y,4\n";
+        let g = groups_from_csv(text, "bom.csv", "mode", "t").expect("valid");
+        assert_eq!((g[0].name.as_str(), g[0].count, g[0].sum), ("x", 2, 4.0));
+        assert_eq!((g[1].name.as_str(), g[1].count, g[1].sum), ("y", 2, 6.0));
         let e = groups_from_csv("a,b\n1,2\n", "x.csv", "mode", "b").expect_err("missing").to_string();
         assert!(e.contains("missing column(s) \"mode\""), "{e}");
         let e = groups_from_csv("mode,t\nx,abc\n", "x.csv", "mode", "t").expect_err("nan").to_string();
-        assert!(e.contains("x.csv:2: t = \"abc\" is not a number"), "{e}");
-        let e = groups_from_csv("mode,t\nx\n", "x.csv", "mode", "t").expect_err("short").to_string();
-        assert!(e.contains("x.csv:2: the row has 1 field(s)"), "{e}");
+        assert!(e.contains("x.csv:2: t = \"abc\" (column 2) is not a number"), "{e}");
+        // Ragged rows, short or long, and an empty group name are refused with their line.
+        let e = groups_from_csv("mode,t\nx,1\nx\n", "x.csv", "mode", "t").expect_err("short").to_string();
+        assert!(e.contains("x.csv:3: the row has 1 field(s), the header 2"), "{e}");
+        let e = groups_from_csv("mode,t\nx,1,7\n", "x.csv", "mode", "t").expect_err("long").to_string();
+        assert!(e.contains("x.csv:2: the row has 3 field(s), the header 2"), "{e}");
+        let e = groups_from_csv("mode,t\nx,1\n,2\n", "x.csv", "mode", "t").expect_err("empty group").to_string();
+        assert!(e.contains("x.csv:3: column mode (column 1) is empty"), "{e}");
+        let e = groups_from_csv("mode,t\n\"x,1\n", "x.csv", "mode", "t").expect_err("open quote").to_string();
+        assert!(e.starts_with("x.csv"), "{e}");
         assert!(groups_from_csv("", "x.csv", "mode", "t").is_err());
     }
 

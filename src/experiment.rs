@@ -115,7 +115,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
         bidirectional_s: by(Mode::Bidirectional),
     };
     std::fs::write(args.out.join("fig4.svg"), chart.svg())?;
-    std::fs::write(args.out.join("fig4.png"), chart.png())?;
+    std::fs::write(args.out.join("fig4.png"), chart.png()?)?;
     let wall_s = started.elapsed().as_secs_f64();
     if args.json {
         let v = serde_json::json!({

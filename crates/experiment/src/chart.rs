@@ -3,7 +3,7 @@
 //! and into an RGB raster written as PNG.
 
 use crate::font::glyph;
-use crate::png::encode_rgb;
+use crate::raster::{PngError, encode_rgb};
 
 /// Job times per participant in both modes, s.
 #[derive(Debug, Clone, PartialEq)]
@@ -190,7 +190,7 @@ impl Chart {
     }
 
     /// The chart as PNG.
-    pub fn png(&self) -> Vec<u8> {
+    pub fn png(&self) -> Result<Vec<u8>, PngError> {
         let (w, h) = (WIDTH as usize, HEIGHT as usize);
         let mut px = vec![255u8; w * h * 3];
         let mut fill = |x0: f64, y0: f64, x1: f64, y1: f64, c: [u8; 3]| {

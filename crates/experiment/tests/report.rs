@@ -72,7 +72,10 @@ fn chart() -> Chart {
 #[test]
 fn the_png_is_read_back_by_an_independent_decoder() {
     let c = chart();
-    let png = c.png();
+    let png = c.png().expect("encodes");
+    // Compressed: the raster is 1.5 MB of RGB, the flat chart a few kilobytes.
+    println!("fig. 4 as PNG: {} bytes", png.len());
+    assert!(png.len() < 64 * 1024, "{} bytes: the PNG is not compressed", png.len());
     let dir = std::env::temp_dir().join(format!("hrc-chart-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");
     let path = dir.join("chart.png");

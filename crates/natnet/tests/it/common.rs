@@ -1,5 +1,5 @@
 //! Test helpers: the recorded-data directory, a minimal pcapng reader, a parser of the SDK
-//! SampleClient printout, a minimal JSON reader, and proptest generators of NatNet values.
+//! SampleClient printout, typed reads of the interop script's JSON, and proptest generators of NatNet values.
 
 use std::net::Ipv4Addr;
 use std::path::PathBuf;
@@ -192,194 +192,42 @@ pub fn matches_2dp(decoded: f64, printed: f64) -> bool {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Minimal JSON reader for the Python interop script's output.
+// The Python interop script's JSON output, read with serde_json; these accessors panic with
+// what was found, as a test should.
 
-#[derive(Debug, Clone, PartialEq)]
-pub enum Json {
-    Null,
-    Bool(bool),
-    Number(f64),
-    String(String),
-    Array(Vec<Json>),
-    Object(Vec<(String, Json)>),
+/// Typed reads of a JSON value that fail the test when the value has another type.
+pub trait JsonExt {
+    /// A number.
+    fn f64(&self) -> f64;
+    /// A whole number.
+    fn i64(&self) -> i64;
+    /// A boolean.
+    fn bool(&self) -> bool;
+    /// A string.
+    fn str(&self) -> &str;
+    /// An array.
+    fn array(&self) -> &[serde_json::Value];
 }
 
-impl Json {
-    pub fn get(&self, key: &str) -> &Json {
-        match self {
-            Json::Object(fields) => fields.iter().find(|(k, _)| k == key).map_or(&Json::Null, |(_, v)| v),
-            _ => &Json::Null,
-        }
+impl JsonExt for serde_json::Value {
+    fn f64(&self) -> f64 {
+        self.as_f64().unwrap_or_else(|| panic!("not a number: {self}"))
     }
-    pub fn f64(&self) -> f64 {
-        match self {
-            Json::Number(n) => *n,
-            other => panic!("not a number: {other:?}"),
-        }
+    fn i64(&self) -> i64 {
+        self.as_i64().unwrap_or_else(|| {
+            let n = self.f64();
+            assert_eq!(n.fract(), 0.0, "not an integer: {n}");
+            n as i64
+        })
     }
-    pub fn i64(&self) -> i64 {
-        let n = self.f64();
-        assert_eq!(n.fract(), 0.0, "not an integer: {n}");
-        n as i64
+    fn bool(&self) -> bool {
+        self.as_bool().unwrap_or_else(|| panic!("not a bool: {self}"))
     }
-    pub fn bool(&self) -> bool {
-        match self {
-            Json::Bool(b) => *b,
-            other => panic!("not a bool: {other:?}"),
-        }
+    fn str(&self) -> &str {
+        self.as_str().unwrap_or_else(|| panic!("not a string: {self}"))
     }
-    pub fn str(&self) -> &str {
-        match self {
-            Json::String(s) => s,
-            other => panic!("not a string: {other:?}"),
-        }
-    }
-    pub fn array(&self) -> &[Json] {
-        match self {
-            Json::Array(a) => a,
-            other => panic!("not an array: {other:?}"),
-        }
-    }
-}
-
-pub fn parse_json(text: &str) -> Result<Json, String> {
-    let mut p = JsonParser { s: text.as_bytes(), i: 0 };
-    let v = p.value()?;
-    p.ws();
-    if p.i != p.s.len() {
-        return Err(format!("trailing characters at {}", p.i));
-    }
-    Ok(v)
-}
-
-struct JsonParser<'a> {
-    s: &'a [u8],
-    i: usize,
-}
-
-impl JsonParser<'_> {
-    fn ws(&mut self) {
-        while self.i < self.s.len() && self.s[self.i].is_ascii_whitespace() {
-            self.i += 1;
-        }
-    }
-    fn eat(&mut self, c: u8) -> Result<(), String> {
-        self.ws();
-        if self.s.get(self.i) == Some(&c) {
-            self.i += 1;
-            Ok(())
-        } else {
-            Err(format!("expected {:?} at {}", c as char, self.i))
-        }
-    }
-    fn value(&mut self) -> Result<Json, String> {
-        self.ws();
-        match self.s.get(self.i).copied() {
-            Some(b'{') => {
-                self.i += 1;
-                let mut fields = Vec::new();
-                self.ws();
-                if self.s.get(self.i) == Some(&b'}') {
-                    self.i += 1;
-                    return Ok(Json::Object(fields));
-                }
-                loop {
-                    self.ws();
-                    let key = self.string()?;
-                    self.eat(b':')?;
-                    fields.push((key, self.value()?));
-                    self.ws();
-                    match self.s.get(self.i) {
-                        Some(b',') => self.i += 1,
-                        Some(b'}') => {
-                            self.i += 1;
-                            return Ok(Json::Object(fields));
-                        }
-                        _ => return Err(format!("expected , or }} at {}", self.i)),
-                    }
-                }
-            }
-            Some(b'[') => {
-                self.i += 1;
-                let mut items = Vec::new();
-                self.ws();
-                if self.s.get(self.i) == Some(&b']') {
-                    self.i += 1;
-                    return Ok(Json::Array(items));
-                }
-                loop {
-                    items.push(self.value()?);
-                    self.ws();
-                    match self.s.get(self.i) {
-                        Some(b',') => self.i += 1,
-                        Some(b']') => {
-                            self.i += 1;
-                            return Ok(Json::Array(items));
-                        }
-                        _ => return Err(format!("expected , or ] at {}", self.i)),
-                    }
-                }
-            }
-            Some(b'"') => Ok(Json::String(self.string()?)),
-            Some(b't') if self.s[self.i..].starts_with(b"true") => {
-                self.i += 4;
-                Ok(Json::Bool(true))
-            }
-            Some(b'f') if self.s[self.i..].starts_with(b"false") => {
-                self.i += 5;
-                Ok(Json::Bool(false))
-            }
-            Some(b'n') if self.s[self.i..].starts_with(b"null") => {
-                self.i += 4;
-                Ok(Json::Null)
-            }
-            Some(_) => {
-                let start = self.i;
-                while self.i < self.s.len() && matches!(self.s[self.i], b'-' | b'+' | b'.' | b'e' | b'E' | b'0'..=b'9')
-                {
-                    self.i += 1;
-                }
-                let text = std::str::from_utf8(&self.s[start..self.i]).map_err(|e| e.to_string())?;
-                text.parse().map(Json::Number).map_err(|_| format!("bad number {text:?} at {start}"))
-            }
-            None => Err("unexpected end".into()),
-        }
-    }
-    fn string(&mut self) -> Result<String, String> {
-        if self.s.get(self.i) != Some(&b'"') {
-            return Err(format!("expected string at {}", self.i));
-        }
-        self.i += 1;
-        let mut out = Vec::new();
-        loop {
-            let c = *self.s.get(self.i).ok_or("unterminated string")?;
-            self.i += 1;
-            match c {
-                b'"' => return String::from_utf8(out).map_err(|e| e.to_string()),
-                b'\\' => {
-                    let e = *self.s.get(self.i).ok_or("bad escape")?;
-                    self.i += 1;
-                    match e {
-                        b'"' | b'\\' | b'/' => out.push(e),
-                        b'n' => out.push(b'\n'),
-                        b't' => out.push(b'\t'),
-                        b'r' => out.push(b'\r'),
-                        b'b' => out.push(8),
-                        b'f' => out.push(12),
-                        b'u' => {
-                            let hex = self.s.get(self.i..self.i + 4).ok_or("bad \\u")?;
-                            let code = u32::from_str_radix(std::str::from_utf8(hex).map_err(|e| e.to_string())?, 16)
-                                .map_err(|e| e.to_string())?;
-                            self.i += 4;
-                            let ch = char::from_u32(code).unwrap_or('\u{FFFD}');
-                            out.extend_from_slice(ch.to_string().as_bytes());
-                        }
-                        _ => return Err("bad escape".into()),
-                    }
-                }
-                _ => out.push(c),
-            }
-        }
+    fn array(&self) -> &[serde_json::Value] {
+        self.as_array().map_or_else(|| panic!("not an array: {self}"), Vec::as_slice)
     }
 }
 

@@ -14,7 +14,8 @@ use std::time::Duration;
 use hrc_natnet::server::{ServerConfig, TestServer};
 use hrc_natnet::*;
 
-use crate::common::{Json, parse_json, sample_frame, sample_models};
+use crate::common::{JsonExt, sample_frame, sample_models};
+use serde_json::Value as Json;
 
 /// The PyPI package and version the interop test was written against.
 const PIP_PACKAGE: &str = "natnet==0.3.0";
@@ -39,11 +40,11 @@ fn assert_vec(json: &Json, expected: &[f32], what: &str) {
 
 fn assert_rigid_body(json: &Json, rb: &RigidBody, what: &str) {
     // PyPI natnet reads the id as uint32.
-    assert_eq!(json.get("id").i64(), i64::from(rb.id as u32), "{what} id");
-    assert_vec(json.get("pos"), &rb.position, what);
-    assert_vec(json.get("rot"), &rb.orientation, what);
-    assert_f32(json.get("error"), rb.mean_error, what);
-    assert_eq!(json.get("valid").bool(), rb.tracking_valid(), "{what} valid");
+    assert_eq!(json["id"].i64(), i64::from(rb.id as u32), "{what} id");
+    assert_vec(&json["pos"], &rb.position, what);
+    assert_vec(&json["rot"], &rb.orientation, what);
+    assert_f32(&json["error"], rb.mean_error, what);
+    assert_eq!(json["valid"].bool(), rb.tracking_valid(), "{what} valid");
 }
 
 fn run_against_python(version: Version) {
@@ -79,24 +80,23 @@ fn run_against_python(version: Version) {
     }
     assert!(output.status.success(), "interop script failed ({}):\n{stdout}\n{stderr}", output.status);
     let line = stdout.lines().find_map(|l| l.strip_prefix("RESULT ")).expect("a RESULT line");
-    let result = parse_json(line).expect("JSON from the script");
+    let result = serde_json::from_str::<Json>(line).expect("JSON from the script");
 
-    assert_eq!(result.get("natnet_package_version").str(), &PIP_PACKAGE["natnet==".len()..]);
-    let info = result.get("server");
-    assert_eq!(info.get("app_name").str(), "hrc-natnet test server");
-    let v: Vec<i64> = info.get("natnet_version").array().iter().map(Json::i64).collect();
+    assert_eq!(result["natnet_package_version"].str(), &PIP_PACKAGE["natnet==".len()..]);
+    let info = &result["server"];
+    assert_eq!(info["app_name"].str(), "hrc-natnet test server");
+    let v: Vec<i64> = info["natnet_version"].array().iter().map(JsonExt::i64).collect();
     assert_eq!(v, [i64::from(version.major), i64::from(version.minor), 0, 0]);
 
     // Model definitions.
-    let models = result.get("models");
-    let rbs = models.get("rigid_bodies").array();
+    let models = &result["models"];
+    let rbs = models["rigid_bodies"].array();
     assert_eq!(rbs.len(), RIGID_BODIES);
     for (json, expected) in rbs.iter().zip(sample_models(version, RIGID_BODIES).rigid_bodies()) {
-        assert_eq!(json.get("name").str(), expected.name);
-        assert_eq!(json.get("id").i64(), i64::from(expected.id));
-        assert_eq!(json.get("parent_id").i64(), i64::from(expected.parent_id as u32));
-        let names: Vec<Option<String>> = json
-            .get("marker_names")
+        assert_eq!(json["name"].str(), expected.name);
+        assert_eq!(json["id"].i64(), i64::from(expected.id));
+        assert_eq!(json["parent_id"].i64(), i64::from(expected.parent_id as u32));
+        let names: Vec<Option<String>> = json["marker_names"]
             .array()
             .iter()
             .map(|n| if *n == Json::Null { None } else { Some(n.str().to_owned()) })
@@ -104,40 +104,40 @@ fn run_against_python(version: Version) {
         let expected_names: Vec<Option<String>> = expected.markers.iter().map(|m| m.name.clone()).collect();
         assert_eq!(names, expected_names);
     }
-    assert_eq!(models.get("marker_sets").array()[0].get("name").str(), "tool");
+    assert_eq!(models["marker_sets"].array()[0]["name"].str(), "tool");
 
     // Frames: each must be the frame the server sent under that number.
-    let frames = result.get("frames").array();
+    let frames = result["frames"].array();
     assert_eq!(frames.len(), FRAMES);
     for json in frames {
-        let n = json.get("frame_number").i64();
+        let n = json["frame_number"].i64();
         assert!((1000..1200).contains(&n), "frame number {n}");
         let sent = sample_frame(version, n as i32, RIGID_BODIES);
         let what = format!("NatNet {version} frame {n}");
-        let rbs = json.get("rigid_bodies").array();
+        let rbs = json["rigid_bodies"].array();
         assert_eq!(rbs.len(), sent.rigid_bodies.len(), "{what}");
         for (j, rb) in rbs.iter().zip(&sent.rigid_bodies) {
             assert_rigid_body(j, rb, &what);
         }
-        assert!(rbs.iter().any(|j| !j.get("valid").bool()), "{what}: the untracked body is seen as untracked");
-        let skeletons = json.get("skeletons").array();
+        assert!(rbs.iter().any(|j| !j["valid"].bool()), "{what}: the untracked body is seen as untracked");
+        let skeletons = json["skeletons"].array();
         assert_eq!(skeletons.len(), sent.skeletons.len());
-        assert_eq!(skeletons[0].get("id").i64(), i64::from(sent.skeletons[0].id));
-        assert_rigid_body(&skeletons[0].get("bones").array()[0], &sent.skeletons[0].bones[0], &what);
-        let assets: Vec<i64> = json.get("assets").array().iter().map(|a| a.get("id").i64()).collect();
+        assert_eq!(skeletons[0]["id"].i64(), i64::from(sent.skeletons[0].id));
+        assert_rigid_body(&skeletons[0]["bones"].array()[0], &sent.skeletons[0].bones[0], &what);
+        let assets: Vec<i64> = json["assets"].array().iter().map(|a| a["id"].i64()).collect();
         let sent_assets: Vec<i64> = sent.assets.iter().map(|a| i64::from(a.id)).collect();
         assert_eq!(assets, sent_assets, "{what} assets");
-        let markers = json.get("labeled_markers").array();
+        let markers = json["labeled_markers"].array();
         assert_eq!(markers.len(), sent.labeled_markers.len(), "{what}");
         for (j, m) in markers.iter().zip(&sent.labeled_markers) {
-            assert_eq!(j.get("id").i64(), i64::from(m.id as u32), "{what}");
-            assert_vec(j.get("pos"), &m.position, &what);
-            assert_f32(j.get("size"), m.size, &what);
-            assert_eq!(j.get("params").i64(), i64::from(m.params), "{what}");
-            assert_f32(j.get("residual"), m.residual, &what);
+            assert_eq!(j["id"].i64(), i64::from(m.id as u32), "{what}");
+            assert_vec(&j["pos"], &m.position, &what);
+            assert_f32(&j["size"], m.size, &what);
+            assert_eq!(j["params"].i64(), i64::from(m.params), "{what}");
+            assert_f32(&j["residual"], m.residual, &what);
         }
-        assert_eq!(json.get("timestamp").f64(), sent.timestamp, "{what} timestamp");
-        assert_eq!(json.get("timecode").i64(), i64::from(sent.timecode), "{what} timecode");
+        assert_eq!(json["timestamp"].f64(), sent.timestamp, "{what} timestamp");
+        assert_eq!(json["timecode"].i64(), i64::from(sent.timecode), "{what} timecode");
     }
     assert!(server.stats().keepalives > 0, "the Python client sent keep-alives");
     assert!(server.stats().model_requests >= 1);

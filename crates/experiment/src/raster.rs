@@ -1,0 +1,25 @@
+//! The chart's raster as a PNG file, through the `png` crate (deflate-compressed: the
+//! chart's flat colours shrink it from 1.5 MB of stored blocks to kilobytes).
+//!
+//! Rows are written unfiltered (filter type 0): the flat colours compress as well without
+//! a filter, and an independent reader needs only zlib to check the pixels.
+
+/// Why a raster could not be written as PNG.
+#[derive(Debug, thiserror::Error)]
+#[error("the chart could not be written as PNG: {0}")]
+pub struct PngError(#[from] png::EncodingError);
+
+/// Encodes `rgb` (`width * height * 3` bytes, rows top to bottom) as a PNG file.
+pub fn encode_rgb(width: u32, height: u32, rgb: &[u8]) -> Result<Vec<u8>, PngError> {
+    let mut out = Vec::new();
+    let mut encoder = png::Encoder::new(&mut out, width, height);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    // The compression preset chooses a filter too; the filter is set after it.
+    encoder.set_compression(png::Compression::High);
+    encoder.set_filter(png::Filter::NoFilter);
+    let mut writer = encoder.write_header()?;
+    writer.write_image_data(rgb)?;
+    writer.finish()?;
+    Ok(out)
+}
