@@ -495,8 +495,18 @@ fn kill_9_of_the_twin_or_the_voice_node_moves_nothing_unchecked() {
     while watch.tasks.try_recv().is_some() {}
     cell.kill9("voice");
     watch.until("the voice node reported gone", Duration::from_secs(3), |w| !w.running(NodeKind::Voice));
-    // The checked motion ends; nothing new is asked of the controller.
-    watch.until("the arm at rest", Duration::from_secs(15), |w| !w.moving);
+    // The checked motion ends; nothing new is asked of the controller. At rest means
+    // still for half a second: a motion passes below the threshold at its start and
+    // where a joint reverses.
+    let mut still_since: Option<Instant> = None;
+    watch.until("the arm at rest for 0.5 s", Duration::from_secs(15), |w| {
+        if w.moving {
+            still_since = None;
+            false
+        } else {
+            still_since.get_or_insert_with(Instant::now).elapsed() > Duration::from_millis(500)
+        }
+    });
     std::thread::sleep(Duration::from_secs(2));
     watch.pump();
     assert!(!watch.moving, "the arm moves without a decision layer");

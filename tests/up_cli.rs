@@ -95,3 +95,29 @@ fn a_bus_that_leaves_the_host_needs_the_cell_key() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("/nonexistent/cell.key"), "{err}");
 }
+
+#[test]
+fn a_file_given_to_the_wrong_command_is_named_for_what_it_is() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let file = |f: &str| format!("{root}/{f}");
+    let job = file("scenarios/paper_job.toml");
+    let prediction = file("scenarios/paper_turtlebot_blocks_place.toml");
+    let cell_file = file("config/cell-ur10e.toml");
+    let config = file("config/cell.toml");
+    for (args, what) in [
+        (vec!["predict", "--scenario", &job], "this is a job scenario (for --scenario of hrc up"),
+        (
+            vec!["up", "--scenario", &prediction, "--scripted"],
+            "this is a prediction scenario (for hrc predict --scenario)",
+        ),
+        (vec!["experiment", "--scenario", &prediction], "this is a prediction scenario"),
+        (vec!["up", "--config", &cell_file, "--scripted"], "this is a cell file (for hrc up --cell)"),
+        (vec!["up", "--cell", &config], "this is a cell configuration (for --config of hrc up"),
+        (vec!["predict", "--scenario", &config], "this is a cell configuration"),
+    ] {
+        let (ok, err) = hrc(&args);
+        assert!(!ok, "{args:?} ran");
+        assert!(err.contains(what), "{args:?}: {err}");
+        assert!(!err.contains("unknown field"), "{args:?}: {err}");
+    }
+}

@@ -207,7 +207,10 @@ impl CellFile {
             field: field.to_owned(),
             message,
         };
-        let raw: Raw = toml::from_str(text).map_err(|e| err("", e.to_string().trim_end().to_owned()))?;
+        let raw: Raw = toml::from_str(text).map_err(|e| {
+            let why = hrc_config::FileKind::mismatch(text, hrc_config::FileKind::CellFile);
+            err("", why.unwrap_or_else(|| e.to_string().trim_end().to_owned()))
+        })?;
         let mut nodes = Vec::new();
         for (i, name) in raw.nodes.iter().enumerate() {
             let kind = NodeKind::from_name(name).filter(|k| CELL_FILE_NODES.contains(k)).ok_or_else(|| {

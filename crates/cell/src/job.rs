@@ -108,7 +108,10 @@ impl JobScenario {
     /// Parses and checks a job scenario; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<JobScenario, ScenarioError> {
         let err = |message: String| ScenarioError { origin: origin.to_owned(), message };
-        let s: JobScenario = toml::from_str(text).map_err(|e| err(e.to_string()))?;
+        let s: JobScenario = toml::from_str(text).map_err(|e| {
+            err(hrc_config::FileKind::mismatch(text, hrc_config::FileKind::JobScenario)
+                .unwrap_or_else(|| e.to_string()))
+        })?;
         s.mode().map_err(err)?;
         if s.tasks.is_empty() {
             return Err(err("the job has no tasks".into()));

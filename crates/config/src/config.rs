@@ -202,7 +202,10 @@ pub const MAX_OBJECTS: usize = 8;
 impl CellConfig {
     /// Parses and validates a TOML document; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let cfg: CellConfig = toml::from_str(text).map_err(|e| err(origin, e.to_string()))?;
+        let cfg: CellConfig = toml::from_str(text).map_err(|e| {
+            let why = crate::FileKind::mismatch(text, crate::FileKind::CellConfig).unwrap_or_else(|| e.to_string());
+            err(origin, why)
+        })?;
         cfg.validate()?;
         Ok(cfg)
     }

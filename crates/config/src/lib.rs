@@ -20,6 +20,7 @@
 
 pub mod clearance;
 pub mod config;
+pub mod files;
 pub mod obstacles;
 pub mod robot;
 pub mod solver;
@@ -28,6 +29,7 @@ pub mod tracker;
 
 pub use clearance::Clearances;
 pub use config::{CellConfig, ConfigError, DEFAULT_CELL_TOML};
+pub use files::FileKind;
 pub use obstacles::{BodyPose, fill_obstacles};
 pub use robot::{HOME_Q_RAD, UR10E_URDF, ur10e_model};
 pub use solver::{SolverChoice, cbf_controller, solver_for};

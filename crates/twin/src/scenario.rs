@@ -138,7 +138,11 @@ impl Scenario {
 
     /// Parses a scenario; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
-        toml::from_str(text).map_err(|e| ScenarioError { origin: origin.to_owned(), message: e.to_string() })
+        toml::from_str(text).map_err(|e| ScenarioError {
+            origin: origin.to_owned(),
+            message: hrc_config::FileKind::mismatch(text, hrc_config::FileKind::PredictionScenario)
+                .unwrap_or_else(|| e.to_string()),
+        })
     }
 
     /// The snapshot and the prediction spec for `predictor`'s scene and configuration.
