@@ -32,6 +32,13 @@ pub struct Global {
     /// one, only a host-local bus (ttl=0) is allowed.
     #[arg(long, global = true, value_name = "FILE", env = "HRC_KEY_FILE")]
     pub key: Option<PathBuf>,
+    /// More detail on standard error (-v debug, -vv trace). RUST_LOG, when set, decides
+    /// instead (e.g. RUST_LOG=hrc_bridge=debug).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
+    /// Less on standard error (-q warnings and errors only, -qq errors only).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub quiet: u8,
 }
 
 /// An open bus and the key its nodes use.

@@ -8,6 +8,7 @@ mod buscheck;
 mod experiment;
 mod fidelity;
 mod keys;
+mod logging;
 mod logs;
 mod nodes;
 mod predict;
@@ -103,6 +104,10 @@ enum Command {
 fn main() {
     let cli = Cli::parse();
     let g = &cli.global;
+    if let Err(e) = logging::init(g.verbose, g.quiet) {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
     let url = g.lcm_url.as_deref();
     let result = match cli.command {
         Command::Up(args) => up::run(g, &args),

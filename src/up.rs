@@ -212,6 +212,7 @@ pub fn run(global: &Global, args: &UpArgs) -> anyhow::Result<()> {
             file_global = Global {
                 lcm_url: global.lcm_url.clone().or_else(|| f.bus.url.clone()),
                 key: global.key.clone().or_else(|| f.bus.key.clone()),
+                ..global.clone()
             };
             &file_global
         }

@@ -69,9 +69,9 @@ impl Health {
                 Connection::Connected => "connected",
             };
             if detail.is_empty() {
-                eprintln!("{}: {what}", self.name);
+                tracing::info!("{}: {what}", self.name);
             } else {
-                eprintln!("{}: {what}: {detail}", self.name);
+                tracing::warn!("{}: {what}: {detail}", self.name);
             }
             // A change is reported at the next chance, not at the next period.
             self.next_status = Instant::now();
@@ -94,9 +94,9 @@ impl Health {
         if forwarding != self.forwarding {
             self.next_status = Instant::now();
             if forwarding {
-                eprintln!("{}: forwarding commands", self.name);
+                tracing::info!("{}: forwarding commands", self.name);
             } else {
-                eprintln!("{}: not forwarding commands: {detail}", self.name);
+                tracing::warn!("{}: not forwarding commands: {detail}", self.name);
             }
         }
         self.forwarding = forwarding;
@@ -129,7 +129,7 @@ impl Health {
         self.decode_errors += 1;
         if !self.kinds_seen.iter().any(|k| k == kind) {
             self.kinds_seen.push(kind.to_owned());
-            eprintln!("{}: decode error ({kind}, logged once per kind): {message}", self.name);
+            tracing::warn!("{}: decode error ({kind}, logged once per kind): {message}", self.name);
         }
     }
 

@@ -151,7 +151,7 @@ pub fn run(ctx: &NodeContext, cfg: &NatNetBridgeConfig) -> Result<NatNetBridgeSt
         health.set_connection(Connection::Connected, "");
         health.set_forwarding(true, "");
         node.recovered();
-        eprintln!(
+        tracing::info!(
             "{NAME}: {} {} streaming NatNet {} ({})",
             info.app_name,
             info.app_version,

@@ -386,7 +386,7 @@ fn session(
     *newest = None;
     health.set_connection(Connection::Connected, "");
     node.recovered();
-    eprintln!(
+    tracing::info!(
         "{NAME}: controller {}.{}.{}, RTDE v2 at {hz} Hz{}",
         version.major,
         version.minor,
@@ -396,7 +396,7 @@ fn session(
     let bus = |e: hrc_bus::BusError| SessionEnd::Bus(BridgeError(format!("bus: {e}")));
     let log_text = |stats: &mut UrBridgeStats, t: hrc_rtde::TextMessage| {
         stats.text_messages += 1;
-        eprintln!("{NAME}: controller says ({:?}, {}): {}", t.level, t.source, t.message);
+        tracing::info!("{NAME}: controller says ({:?}, {}): {}", t.level, t.source, t.message);
     };
     let mut heartbeat: Option<(i32, u32)> = None;
     let mut last_allowed: Option<Result<(), Blocked>> = None;
@@ -467,7 +467,7 @@ fn session(
             upload(addr, program, cfg.timeout)?;
             last_upload = Some(Instant::now());
             stats.uploads += 1;
-            eprintln!("{NAME}: the program had stopped; sent it again");
+            tracing::warn!("{NAME}: the program had stopped; sent it again");
         }
         while let Some(c) = commands.try_recv() {
             if let Ok(c) = c {

@@ -61,7 +61,7 @@ impl Transcript {
                 Who::Robot => "robot   ",
                 Who::Scene => "scene   ",
             };
-            eprintln!("[{t_s:6.1} s] {tag}: {text}");
+            tracing::info!("[{t_s:6.1} s] {tag}: {text}");
         }
         self.lines.lock().unwrap_or_else(PoisonError::into_inner).push(Line { t_s, who, text: text.to_owned() });
     }

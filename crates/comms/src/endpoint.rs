@@ -274,12 +274,12 @@ async fn handle(
             Ok(ok) => ok.envelope,
             Err(e) => {
                 s.stats.refused.fetch_add(1, Ordering::Relaxed);
-                eprintln!("voice: refused a request: {e}");
+                tracing::warn!("voice: refused a request: {e}");
                 return Ok(refuse(StatusCode::BAD_REQUEST, e.reason()));
             }
         },
         None => {
-            eprintln!("voice: WARNING: request verification is off (--insecure-skip-verification)");
+            tracing::warn!("voice: request verification is off (--insecure-skip-verification)");
             match serde_json::from_slice::<Value>(&body) {
                 Ok(v) => v,
                 Err(_) => {
@@ -306,7 +306,7 @@ async fn answer(s: &Shared, request: AlexaRequest, reply_within: Duration) -> Va
     let (intent, slots, launch) = match request.kind {
         RequestKind::SessionEnded { reason, error } => {
             if !error.is_empty() {
-                eprintln!("voice: session ended ({reason}): {error}");
+                tracing::info!("voice: session ended ({reason}): {error}");
             }
             return alexa::empty();
         }
@@ -341,7 +341,7 @@ async fn answer(s: &Shared, request: AlexaRequest, reply_within: Duration) -> Va
             alexa::speak(NO_REPLY, None, true)
         }
         Err(e) => {
-            eprintln!("voice: cannot publish the request: {e}");
+            tracing::error!("voice: cannot publish the request: {e}");
             alexa::speak("I cannot reach the robot right now.", None, false)
         }
     }
@@ -433,7 +433,7 @@ pub async fn serve(
                 Ok(a) => a,
                 Err(e) => {
                     // Out of descriptors and the like: back off instead of spinning.
-                    eprintln!("voice: accept failed: {e}");
+                    tracing::warn!("voice: accept failed: {e}");
                     tokio::time::sleep(Duration::from_millis(50)).await;
                     continue;
                 }

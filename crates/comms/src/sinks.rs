@@ -40,7 +40,7 @@ pub struct ConsoleSink;
 impl SpeechSink for ConsoleSink {
     fn speak(&mut self, u: &hrc::RobotUtterance) -> Result<(), SinkError> {
         let tag = if u.kind == hrc::RobotUtterance::KIND_PROPOSAL { "robot asks" } else { "robot says" };
-        eprintln!("{tag}: {}", u.text);
+        tracing::info!("{tag}: {}", u.text);
         Ok(())
     }
     fn name(&self) -> &str {

@@ -181,7 +181,7 @@ impl SimRtdeRobot {
     /// Stops the running program, as a stop on the teach pendant would.
     pub fn stop_program(&mut self) {
         if self.emulator.take().is_some() {
-            eprintln!("sim robot: the program was stopped");
+            tracing::info!("sim robot: the program was stopped");
         }
     }
 
@@ -191,17 +191,17 @@ impl SimRtdeRobot {
         let uploaded = std::mem::take(&mut *self.uploads.lock().unwrap_or_else(PoisonError::into_inner));
         for text in uploaded {
             if !self.apply_commands {
-                eprintln!("sim robot: a program was uploaded, but this robot is commanded over the bus; ignored");
+                tracing::warn!("sim robot: a program was uploaded, but this robot is commanded over the bus; ignored");
             } else if text.trim() == self.program.trim() {
                 match ScriptEmulator::new(self.config, now) {
                     Ok(e) => {
-                        eprintln!("sim robot: the bridge's speedj program started");
+                        tracing::info!("sim robot: the bridge's speedj program started");
                         self.emulator = Some(e);
                     }
-                    Err(e) => eprintln!("sim robot: program not started: {e}"),
+                    Err(e) => tracing::warn!("sim robot: program not started: {e}"),
                 }
             } else {
-                eprintln!(
+                tracing::warn!(
                     "sim robot: a program of {} bytes was uploaded that is not the bridge's; the simulator \
                      cannot run URScript, the program is stopped",
                     text.len()
@@ -225,7 +225,7 @@ impl SimRtdeRobot {
             None => None,
         };
         if tick.is_some_and(|t| t.stopped.is_some()) {
-            eprintln!("sim robot: the program stopped: {:?}", tick.and_then(|t| t.stopped));
+            tracing::warn!("sim robot: the program stopped: {:?}", tick.and_then(|t| t.stopped));
             self.emulator = None;
         }
         let s = &mut self.sample;
@@ -288,12 +288,12 @@ fn accept_programs(listener: &TcpListener, uploads: &Mutex<Vec<String>>, stop: &
                 let mut text = String::new();
                 match stream.take(MAX_PROGRAM).read_to_string(&mut text) {
                     Ok(_) => uploads.lock().unwrap_or_else(PoisonError::into_inner).push(text),
-                    Err(e) => eprintln!("sim robot: reading a program from {peer}: {e}"),
+                    Err(e) => tracing::warn!("sim robot: reading a program from {peer}: {e}"),
                 }
             }
             Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => std::thread::sleep(Duration::from_millis(5)),
             Err(e) => {
-                eprintln!("sim robot: script port: {e}");
+                tracing::warn!("sim robot: script port: {e}");
                 std::thread::sleep(Duration::from_millis(50));
             }
         }
