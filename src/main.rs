@@ -19,7 +19,7 @@ mod talk;
 mod up;
 mod voice;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 include!(concat!(env!("OUT_DIR"), "/lcm_schemas.rs"));
 
@@ -101,8 +101,23 @@ enum Command {
     Bridge(bridge::BridgeCommand),
 }
 
+/// `hrc --version`: this build, and the native libraries it runs on (MuJoCo as loaded,
+/// LCM as provisioned by the build).
+fn version() -> &'static str {
+    let loaded = hrc_twin::loaded_mujoco_version();
+    let mujoco = if loaded == hrc_twin::MUJOCO_VERSION {
+        loaded
+    } else {
+        format!("{loaded} loaded, but this build needs {}", hrc_twin::MUJOCO_VERSION)
+    };
+    let text = format!("{} (MuJoCo {mujoco}, LCM {})", env!("CARGO_PKG_VERSION"), hrc_native::LCM_VERSION);
+    // Once per process, for clap's 'static text.
+    Box::leak(text.into_boxed_str())
+}
+
 fn main() {
-    let cli = Cli::parse();
+    let matches = Cli::command().version(version()).get_matches();
+    let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     let g = &cli.global;
     if let Err(e) = logging::init(g.verbose, g.quiet) {
         eprintln!("error: {e:#}");

@@ -121,3 +121,12 @@ fn a_file_given_to_the_wrong_command_is_named_for_what_it_is() {
         assert!(!err.contains("unknown field"), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn the_version_names_the_native_libraries_it_runs_on() {
+    let out = Command::new(env!("CARGO_BIN_EXE_hrc")).arg("--version").output().expect("hrc runs");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert!(text.starts_with(&format!("hrc {}", env!("CARGO_PKG_VERSION"))), "{text}");
+    assert!(text.contains("MuJoCo 3.17.0") && text.contains("LCM 1.5.3"), "{text}");
+}

@@ -7,6 +7,10 @@
 
 use std::path::{Path, PathBuf};
 
+/// The LCM release the build provisions and links (liblcm has no version call of its
+/// own; the build script installs exactly this one).
+pub const LCM_VERSION: &str = "1.5.3";
+
 /// Directory that holds `libmujoco.so.3.17.0`, as seen when this crate was built.
 pub const MUJOCO_LIB_DIR: &str = env!("HRC_NATIVE_MUJOCO_LIB");
 
