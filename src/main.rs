@@ -13,6 +13,7 @@ mod logs;
 mod nodes;
 mod predict;
 mod reach;
+mod shellinfo;
 mod spy;
 mod status;
 mod talk;
@@ -99,6 +100,10 @@ enum Command {
     /// each publishes its health on HRC_BRIDGE_STATUS.
     #[command(subcommand)]
     Bridge(bridge::BridgeCommand),
+    /// Print the completion script for a shell (`hrc completions bash > /etc/bash_completion.d/hrc`).
+    Completions(shellinfo::CompletionsArgs),
+    /// Print the manual page hrc(1), or write it and one page per subcommand into a directory.
+    Man(shellinfo::ManArgs),
 }
 
 /// `hrc --version`: this build, and the native libraries it runs on (MuJoCo as loaded,
@@ -145,6 +150,8 @@ fn main() {
         Command::Controller(args) => nodes::run_controller(g, &args),
         Command::Sim(args) => nodes::run_sim_node(g, &args),
         Command::Bridge(cmd) => bridge::run(g, &cmd),
+        Command::Completions(args) => shellinfo::completions(&args),
+        Command::Man(args) => shellinfo::man(&args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -130,3 +130,35 @@ fn the_version_names_the_native_libraries_it_runs_on() {
     assert!(text.starts_with(&format!("hrc {}", env!("CARGO_PKG_VERSION"))), "{text}");
     assert!(text.contains("MuJoCo 3.17.0") && text.contains("LCM 1.5.3"), "{text}");
 }
+
+#[test]
+fn completions_and_man_pages_come_from_the_command_line_definition() {
+    let run = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_hrc")).args(args).output().expect("hrc runs");
+        assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8(out.stdout).expect("utf-8")
+    };
+    let bash = run(&["completions", "bash"]);
+    assert!(bash.contains("_hrc()") && bash.contains("experiment") && bash.contains("--lcm-url"), "{bash}");
+    // bash itself reads the script (syntax only).
+    let dir = std::env::temp_dir().join(format!("hrc-shellinfo-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let script = dir.join("hrc.bash");
+    std::fs::write(&script, &bash).expect("write");
+    let checked = Command::new("bash").arg("-n").arg(&script).output().expect("bash runs");
+    assert!(checked.status.success(), "{}", String::from_utf8_lossy(&checked.stderr));
+    assert!(run(&["completions", "zsh"]).starts_with("#compdef hrc"));
+    assert!(run(&["completions", "fish"]).contains("complete -c hrc"));
+    let (ok, err) = hrc(&["completions", "tcsh"]);
+    assert!(!ok && err.contains("possible values"), "{err}");
+
+    let page = run(&["man"]);
+    assert!(page.contains(".TH hrc 1") && page.contains("hrc\\-up(1)"), "{page}");
+    let pages = dir.join("man1");
+    run(&["man", "--out", pages.to_str().expect("utf-8")]);
+    for name in ["hrc.1", "hrc-up.1", "hrc-bridge-ur.1", "hrc-log-dump.1"] {
+        let text = std::fs::read_to_string(pages.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(text.contains(".TH"), "{name}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
