@@ -1,4 +1,4 @@
-//! Assembly of the CBF-QP of DESIGN.md §2 for one control tick.
+//! Assembly of the CBF-QP (written out in the crate documentation) for one control tick.
 //!
 //! Decision variables `x = [u (6), δ (1 if a goal is set), η (one per relaxable obstacle,
 //! relaxation search only)]`; cost `‖u‖² + l δ² + l_η ‖η‖²` with `l_η = 10⁻³ l` (the

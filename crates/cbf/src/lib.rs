@@ -1,4 +1,5 @@
-//! The control-barrier-function QP of the UR10e (paper eqs. 1–5, DESIGN.md §2).
+//! The control-barrier-function QP of the UR10e (paper eqs. 1–5, with the sign of its
+//! `h_safe` corrected; see [`controller`]).
 //!
 //! Each control tick solves
 //!

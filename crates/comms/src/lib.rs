@@ -1,4 +1,4 @@
-//! The communication layer (paper sec. III, DESIGN.md §5).
+//! The communication layer (paper sec. III).
 //!
 //! - [`endpoint`]: the Alexa custom-skill web endpoint on hyper, with request
 //!   verification on by default (`hrc-alexa-verify`);

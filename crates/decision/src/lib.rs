@@ -1,4 +1,4 @@
-//! The decision layer of the paper (sec. V, DESIGN.md §4): a pure state machine.
+//! The decision layer of the paper (sec. V): a pure state machine.
 //!
 //! [`Machine::handle`] takes one [`Event`] — an operator request, a prediction outcome,
 //! control feedback or a timer — and returns the [`Action`]s that follow: words to say,

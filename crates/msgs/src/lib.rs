@@ -31,7 +31,7 @@ pub mod conformance {
 
 pub use generated::hrc;
 
-/// Channel names, one per message type (DESIGN.md section 1).
+/// Channel names, one per message type (the README's channel table).
 pub mod channels {
     /// [`crate::hrc::Ur10eState`], 500 Hz.
     pub const UR10E_STATE: &str = "HRC_UR10E_STATE";

@@ -1,4 +1,4 @@
-//! Single-factor analysis of variance, as in the paper's Table I (DESIGN.md §6): group
+//! Single-factor analysis of variance, as in the paper's Table I: group
 //! summaries (count, sum, average, variance), the between- and within-group sums of
 //! squares, F, its p-value and the critical F at a significance level.
 //!
