@@ -310,9 +310,9 @@ mod tests {
 
     #[test]
     fn file_urls_that_read_name_their_log() {
-        assert_eq!(file_url_log("file:///tmp/a.lcmlog?mode=r&speed=0"), Some(PathBuf::from("/tmp/a.lcmlog")));
-        assert_eq!(file_url_log("file:///tmp/a.lcmlog"), Some(PathBuf::from("/tmp/a.lcmlog")));
-        assert_eq!(file_url_log("file:///tmp/a.lcmlog?mode=w"), None);
+        assert_eq!(file_url_log("file://run/a.lcmlog?mode=r&speed=0"), Some(PathBuf::from("run/a.lcmlog")));
+        assert_eq!(file_url_log("file://run/a.lcmlog"), Some(PathBuf::from("run/a.lcmlog")));
+        assert_eq!(file_url_log("file://run/a.lcmlog?mode=w"), None);
         assert_eq!(file_url_log("udpm://239.255.76.67:7667?ttl=0"), None);
     }
 }

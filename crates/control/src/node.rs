@@ -30,8 +30,8 @@ use nalgebra::{Point3, Vector6};
 
 use hrc_cbf::{CbfController, CbfStatus, Obstacle, QpSolver, Relaxation, TaskSpec};
 use hrc_config::{
-    BodyPose, BodySample, BodyTracker, CellConfig, SolverChoice, SourceClock, cbf_controller, fill_obstacles,
-    solver_for,
+    BodyPose, BodySample, BodyTracker, CellConfig, ClockOffsetError, SolverChoice, SourceClock, cbf_controller,
+    fill_obstacles, solver_for,
 };
 use hrc_kinematics::RobotModel;
 use hrc_msgs::hrc;
@@ -205,8 +205,9 @@ pub struct ControllerNode {
     /// The robot controller's time of the newest state, s.
     controller_time_s: f64,
     mocap_source: Option<(i64, i64)>,
-    /// A source whose clock is too far off, and why.
-    clock_fault: Option<String>,
+    /// A source whose clock is too far off: which one, and by how much (written into the
+    /// status message as it is, without a string made per sample).
+    clock_fault: Option<(&'static str, ClockOffsetError)>,
     /// The robot's safety mode says it stopped itself.
     robot_stopped: Option<i8>,
     /// Why the task was dropped (a restart), until the next task.
@@ -383,7 +384,7 @@ impl ControllerNode {
                 t
             }
             Err(e) => {
-                self.clock_fault = Some(format!("the robot state source: {e}"));
+                self.clock_fault = Some(("the robot state source", e));
                 return;
             }
         };
@@ -453,7 +454,7 @@ impl ControllerNode {
         let sampled = match self.mocap_clock.local(msg.utime, now_utime) {
             Ok(t) => t - capture_latency_us(msg),
             Err(e) => {
-                self.clock_fault = Some(format!("the motion capture source: {e}"));
+                self.clock_fault = Some(("the motion capture source", e));
                 return;
             }
         };
@@ -625,14 +626,17 @@ impl ControllerNode {
 
     /// The status message: why the task was rejected, else what holds the arm.
     fn set_message(&mut self) {
-        let why = self
-            .rejection
-            .as_ref()
-            .map(|r| r.reason.as_str())
-            .or(self.fault.as_ref().map(|(_, m)| m.as_str()))
-            .or(self.clock_fault.as_deref())
-            .or(self.dropped.as_deref())
-            .unwrap_or("");
+        let why = self.rejection.as_ref().map(|r| r.reason.as_str()).or(self.fault.as_ref().map(|(_, m)| m.as_str()));
+        let why = match (why, self.clock_fault) {
+            (Some(why), _) => why,
+            (None, Some((source, e))) => {
+                use std::fmt::Write as _;
+                self.status.message.clear();
+                let _ = write!(self.status.message, "{source}: {e}");
+                return;
+            }
+            (None, None) => self.dropped.as_deref().unwrap_or(""),
+        };
         if self.status.message != why {
             self.status.message.clear();
             self.status.message.push_str(why);

@@ -40,6 +40,9 @@ pub(crate) struct CellIndex {
     pub servo_band_radps: [(f64, f64); 6],
     /// The shoulder body, root of the arm's subtree.
     pub shoulder: usize,
+    /// Whether each geom belongs to the arm (a contact between an arm geom and another
+    /// is an arm contact, for the twin's verdict and the plant's protective stop alike).
+    pub geom_is_arm: Vec<bool>,
     /// Mocap bodies: (body name, mocap index).
     pub mocap: Vec<(String, usize)>,
 }
@@ -76,6 +79,9 @@ impl CellIndex {
             }
         }
         let shoulder = id(MjtObjBase::mjOBJ_BODY, "shoulder_link")?;
+        let geom_is_arm = (0..model.ffi().ngeom as usize)
+            .map(|g| is_arm_body(model, model.geom_bodyid()[g] as usize, shoulder))
+            .collect();
         let mut mocap = Vec::new();
         for b in 0..model.ffi().nbody as usize {
             let m = model.body_mocapid()[b];
@@ -88,7 +94,7 @@ impl CellIndex {
         for &a in &actuator {
             model.actuator_forcelimited_mut()[a] = false;
         }
-        Ok(CellIndex { qpos_adr, dof_adr, actuator, servo_band_radps, shoulder, mocap })
+        Ok(CellIndex { qpos_adr, dof_adr, actuator, servo_band_radps, shoulder, geom_is_arm, mocap })
     }
 
     /// The velocity command of joint `i` for `desired_radps` at the joint's velocity
@@ -197,8 +203,6 @@ pub struct Plant {
     active: Option<(f64, [f64; 6])>,
     /// Integral of the joint velocity error, rad.
     servo_integral_rad: [f64; 6],
-    /// Whether each geom belongs to the arm.
-    geom_is_arm: Vec<bool>,
     /// In a protective stop until this simulation time, s (`NEG_INFINITY`: not).
     protective_stop_until_s: f64,
     /// Physics steps per control period.
@@ -252,9 +256,6 @@ impl Plant {
             model.dof_damping_mut()[d] *= cfg.damping_scale;
         }
         let substeps = crate::substeps(cfg.period_s, model.ffi().opt.timestep)?;
-        let geom_is_arm = (0..model.ffi().ngeom as usize)
-            .map(|g| is_arm_body(&model, model.geom_bodyid()[g] as usize, index.shoulder))
-            .collect();
         let mut data = MjData::new(Box::new(model));
         if data.model().ffi().nkey > 0 {
             let _ = data.reset_keyframe(0);
@@ -272,7 +273,6 @@ impl Plant {
             pending: VecDeque::new(),
             active: None,
             servo_integral_rad: [0.0; 6],
-            geom_is_arm,
             protective_stop_until_s: f64::NEG_INFINITY,
             substeps,
             cfg,
@@ -342,7 +342,8 @@ impl Plant {
     /// Whether the arm touches anything (no allocation: checked every physics step).
     pub fn arm_in_contact(&self) -> bool {
         self.data.contact().iter().any(|c| {
-            let [a, b] = [self.geom_is_arm[c.geom[0] as usize], self.geom_is_arm[c.geom[1] as usize]];
+            let arm = &self.index.geom_is_arm;
+            let [a, b] = [arm[c.geom[0] as usize], arm[c.geom[1] as usize]];
             a != b
         })
     }
@@ -440,9 +441,7 @@ impl Plant {
         let mut out = Vec::new();
         for c in self.data.contact() {
             let [g1, g2] = c.geom;
-            let (b1, b2) = (model.geom_bodyid()[g1 as usize] as usize, model.geom_bodyid()[g2 as usize] as usize);
-            let arm1 = is_arm_body(model, b1, self.index.shoulder);
-            let arm2 = is_arm_body(model, b2, self.index.shoulder);
+            let (arm1, arm2) = (self.index.geom_is_arm[g1 as usize], self.index.geom_is_arm[g2 as usize]);
             let name = |g: i32| model.id_to_name(MjtObjBase::mjOBJ_GEOM, g as usize).unwrap_or("?").to_owned();
             if arm1 && !arm2 {
                 out.push((name(g1), name(g2)));

@@ -32,7 +32,7 @@ use hrc_config::{BodyPose, CellConfig, SolverChoice, cbf_controller, fill_obstac
 use hrc_kinematics::RobotModel;
 
 use crate::TwinError;
-use crate::plant::{CellIndex, is_arm_body};
+use crate::plant::CellIndex;
 
 /// A tracked body at the snapshot's time.
 #[derive(Debug, Clone, PartialEq)]
@@ -205,7 +205,6 @@ impl std::error::Error for PredictError {}
 struct TwinModel {
     model: MjModel,
     index: CellIndex,
-    geom_is_arm: Vec<bool>,
     geom_names: Vec<String>,
     /// Physics steps per control period.
     substeps: usize,
@@ -244,8 +243,6 @@ impl Predictor {
         let index = CellIndex::resolve(&mut model)?;
         let substeps = crate::substeps(cfg.cbf.dt_s, model.ffi().opt.timestep)?;
         let ngeom = model.ffi().ngeom as usize;
-        let geom_is_arm =
-            (0..ngeom).map(|g| is_arm_body(&model, model.geom_bodyid()[g] as usize, index.shoulder)).collect();
         let geom_names = (0..ngeom)
             .map(|g| model.id_to_name(MjtObjBase::mjOBJ_GEOM, g).map_or_else(|| format!("geom{g}"), str::to_owned))
             .collect();
@@ -254,7 +251,7 @@ impl Predictor {
         cfg.check_bodies(&scene_bodies).map_err(TwinError::Configuration)?;
         let template = cbf_controller(&cfg, robot).map_err(TwinError::Cbf)?;
         Ok(Predictor {
-            twin: TwinModel { model, index, geom_is_arm, geom_names, substeps },
+            twin: TwinModel { model, index, geom_names, substeps },
             cfg,
             template,
             threads: threads.max(1),
@@ -797,7 +794,7 @@ impl<'m> Worker<'m> {
                 self.data.step();
                 for con in self.data.contact() {
                     let [g1, g2] = [con.geom[0] as usize, con.geom[1] as usize];
-                    let (arm, other) = match (twin.geom_is_arm[g1], twin.geom_is_arm[g2]) {
+                    let (arm, other) = match (twin.index.geom_is_arm[g1], twin.index.geom_is_arm[g2]) {
                         (true, false) => (g1, g2),
                         (false, true) => (g2, g1),
                         _ => continue,

@@ -10,7 +10,7 @@
 use std::time::Duration;
 
 use hrc_bus::now_utime;
-use hrc_config::{BodyTracker, CellConfig, Clock, SourceClock};
+use hrc_config::{BodyTracker, CellConfig, Clock, ClockOffsetError, SourceClock};
 use hrc_control::{body_sample, capture_latency_us, task_from_msg};
 use hrc_msgs::{channels, hrc};
 use hrc_node::{Direction, NodeContext};
@@ -25,8 +25,8 @@ pub struct TwinSync {
     /// The clocks of the state and mocap sources, with the sender each follows.
     state_clock: (SourceClock, i64),
     mocap_clock: (SourceClock, i64),
-    /// A source whose clock is too far off, and why.
-    clock_fault: Option<String>,
+    /// A source whose clock is too far off (put into words only when staleness is asked).
+    clock_fault: Option<ClockOffsetError>,
     q_rad: [f64; 6],
     qd_radps: [f64; 6],
     bodies: Vec<BodyTracker>,
@@ -93,7 +93,7 @@ impl TwinSync {
     /// sender); `None` when the source's clock is too far off.
     fn sampled(
         clock: &mut (SourceClock, i64),
-        fault: &mut Option<String>,
+        fault: &mut Option<ClockOffsetError>,
         stamp: i64,
         sender: i64,
         now_utime: i64,
@@ -107,7 +107,7 @@ impl TwinSync {
                 Some(t)
             }
             Err(e) => {
-                *fault = Some(format!("a source's clock is off: {e}"));
+                *fault = Some(e);
                 None
             }
         }
@@ -125,8 +125,8 @@ impl TwinSync {
 
     /// What is stale now, or `None` if the twin is in sync.
     pub fn staleness(&self, now_utime: i64) -> Option<String> {
-        if let Some(f) = &self.clock_fault {
-            return Some(f.clone());
+        if let Some(e) = &self.clock_fault {
+            return Some(format!("a source's clock is off: {e}"));
         }
         if let Some(b) = self.bodies.iter().find(|b| !b.settled(now_utime)) {
             return Some(format!("the position of the {} jumps faster than it can move", b.name.replace('_', " ")));
