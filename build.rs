@@ -6,6 +6,9 @@
 //!    override outside the target directory get an absolute rpath.
 //! 2. Embeds `lcm-types/*.lcm`, so that `hrc spy` can run the official `lcm-gen` on
 //!    exactly the schemas the Rust types were generated from.
+//! 3. Writes the list of native files the launcher (`src/launcher.rs`) carries for
+//!    `hrc setup`: the two libraries, the LCM tools the engine runs and lcm-spy's jars,
+//!    each `include_bytes!` from where the build provisioned it.
 
 use std::path::{Path, PathBuf};
 
@@ -17,6 +20,40 @@ fn rpath_entry(lib: &Path, target_root: &Path) -> String {
     }
 }
 
+/// `native_payload.rs`: `NATIVE_FILES`, the files of a native directory (see
+/// `hrc_native::runtime`) with the bytes of this build's copies.
+fn write_native_payload(mujoco_lib: &Path, lcm_prefix: &Path) {
+    let files: [(&str, PathBuf, bool); 9] = [
+        ("lib/libmujoco.so.3.17.0", mujoco_lib.join("libmujoco.so.3.17.0"), false),
+        ("lib/liblcm.so.1.5.3", lcm_prefix.join("lib/liblcm.so.1.5.3"), false),
+        ("bin/lcm-gen", lcm_prefix.join("bin/lcm-gen"), true),
+        ("bin/lcm-logger", lcm_prefix.join("bin/lcm-logger"), true),
+        ("bin/lcm-logplayer", lcm_prefix.join("bin/lcm-logplayer"), true),
+        ("share/java/lcm.jar", lcm_prefix.join("share/java/lcm.jar"), false),
+        ("share/java/jchart2d-3.2.2.jar", lcm_prefix.join("share/java/jchart2d-3.2.2.jar"), false),
+        (
+            "share/java/xmlgraphics-commons-1.3.1.jar",
+            lcm_prefix.join("share/java/xmlgraphics-commons-1.3.1.jar"),
+            false,
+        ),
+        ("share/java/jide-oss-2.9.7.jar", lcm_prefix.join("share/java/jide-oss-2.9.7.jar"), false),
+    ];
+    let mut src = String::from(
+        "/// The native directory's files, as this build provisioned them.\n\
+         pub const NATIVE_FILES: &[hrc_native::runtime::NativeFile] = &[\n",
+    );
+    for (path, file, executable) in &files {
+        println!("cargo::rerun-if-changed={}", file.display());
+        src.push_str(&format!(
+            "    hrc_native::runtime::NativeFile {{ path: {path:?}, bytes: include_bytes!({:?}), executable: {executable} }},\n",
+            file.display().to_string()
+        ));
+    }
+    src.push_str("];\n");
+    let out = PathBuf::from(std::env::var_os("OUT_DIR").expect("set by cargo"));
+    std::fs::write(out.join("native_payload.rs"), src).expect("write native_payload.rs");
+}
+
 fn main() {
     println!("cargo::rerun-if-changed=build.rs");
     println!("cargo::rerun-if-changed=lcm-types");
@@ -26,6 +63,7 @@ fn main() {
     {
         let rpath = [rpath_entry(&mujoco, &root), rpath_entry(&lcm.join("lib"), &root)].join(":");
         println!("cargo::rustc-link-arg-bins=-Wl,-rpath,{rpath}");
+        write_native_payload(&mujoco, &lcm);
     }
 
     let manifest = PathBuf::from(std::env::var_os("CARGO_MANIFEST_DIR").expect("set by cargo"));

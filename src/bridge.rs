@@ -84,7 +84,7 @@ pub struct NatNetArgs {
     #[arg(long, default_value_t = hrc_natnet::DEFAULT_MULTICAST_GROUP)]
     multicast_group: Ipv4Addr,
     /// Capture frame to world frame and Motive names to scene names (TOML with
-    /// [transform] rotation_wxyz, translation_m and [bodies] "Motive name" = "scene name");
+    /// `[transform]` rotation_wxyz, translation_m and `[bodies]` "Motive name" = "scene name");
     /// default: identity, names as streamed.
     #[arg(long, value_name = "FILE")]
     calibration: Option<PathBuf>,

@@ -11,8 +11,10 @@ use hrc_decision::Mode;
 use hrc_experiment::chart::Chart;
 use hrc_experiment::record::table_one;
 use hrc_experiment::{RunRecord, apply_penalties, mode_name, records_to_csv};
+use hrc_twin::Scene;
 
-use crate::nodes::{default_scene, load_config, load_job_scenario};
+use crate::nodes::{load_config, load_job_scenario};
+use crate::progress::Progress;
 
 #[derive(Debug, clap::Args)]
 pub struct ExperimentArgs {
@@ -57,7 +59,7 @@ fn record(seed: u64, mode: Mode, o: &RunOutcome) -> RunRecord {
     }
 }
 
-pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
+pub fn run(args: &ExperimentArgs, quiet: bool) -> anyhow::Result<()> {
     if args.participants < 2 {
         bail!("--participants must be at least 2: each group needs 2 runs for a variance (got {})", args.participants);
     }
@@ -69,25 +71,19 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
     }
     let scenario = load_job_scenario(args.scenario.as_ref())?;
     let cfg = load_config(None)?;
-    let scene = default_scene();
+    let scene = Scene::Shipped;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let dialogs = args.out.join("dialogs");
     std::fs::create_dir_all(&dialogs).with_context(|| format!("creating {}", dialogs.display()))?;
     let started = Instant::now();
     let total = args.participants as usize * 2;
     let mut runs = Vec::with_capacity(total);
+    let mut progress = Progress::new(total as u64, "runs", quiet);
     for i in 0..args.participants {
         let seed = args.seed + u64::from(i);
         let p = Participant::from_seed(seed);
         for mode in [Mode::OneWay, Mode::Bidirectional] {
-            let done = runs.len();
-            let bar = "#".repeat(done * 30 / total) + &"-".repeat(30 - done * 30 / total);
-            eprint!(
-                "\r[{bar}] {done}/{total}  participant {} {:13} {:6.1} s elapsed ",
-                i + 1,
-                mode_name(mode),
-                started.elapsed().as_secs_f64()
-            );
+            progress.set(runs.len() as u64, &format!("participant {} {}", i + 1, mode_name(mode)));
             let o = run_once(&scenario, mode, &p, &cfg, &scene, args.timeout)
                 .with_context(|| format!("participant {} (seed {seed})", i + 1))?;
             runs.push(record(seed, mode, &o));
@@ -99,7 +95,7 @@ pub fn run(args: &ExperimentArgs) -> anyhow::Result<()> {
             std::fs::write(dialogs.join(&name), text).with_context(|| format!("writing {name}"))?;
         }
     }
-    eprintln!("\r[{}] {total}/{total}  done in {:.1} s{:30}", "#".repeat(30), started.elapsed().as_secs_f64(), "");
+    progress.finish("");
     let t_m = apply_penalties(&mut runs, args.kappa)?;
     let table = table_one(&runs, args.alpha)?;
     let csv = records_to_csv(&runs);

@@ -3,9 +3,11 @@
 
 use anyhow::bail;
 use hrc_cell::fidelity::{FidelitySettings, run_fidelity, summarize};
+use hrc_twin::Scene;
 use serde_json::json;
 
-use crate::nodes::{default_scene, load_config};
+use crate::nodes::load_config;
+use crate::progress::Progress;
 
 #[derive(Debug, clap::Args)]
 pub struct FidelityArgs {
@@ -23,23 +25,20 @@ pub struct FidelityArgs {
     json: bool,
 }
 
-pub fn run(args: &FidelityArgs) -> anyhow::Result<()> {
+pub fn run(args: &FidelityArgs, quiet: bool) -> anyhow::Result<()> {
     if args.scenes == 0 || !(args.horizon.is_finite() && args.horizon > 0.0 && args.horizon <= 60.0) {
         bail!("--scenes must be at least 1 and --horizon in (0, 60] s");
     }
     let cfg = load_config(None)?;
     let settings = FidelitySettings { scenes: args.scenes, seed: args.seed, horizon_s: args.horizon };
     let started = std::time::Instant::now();
-    let results = run_fidelity(&cfg, &default_scene(), &settings, |done, results| {
-        if !args.json && done % 20 == 0 {
-            let matched = results.iter().filter(|r| r.predicted == r.executed).count();
-            eprintln!(
-                "  {done:>4}/{} scenes, {matched} verdicts matched, {:.1} s",
-                args.scenes,
-                started.elapsed().as_secs_f64()
-            );
-        }
+    let mut progress = Progress::new(args.scenes as u64, "scenes", quiet || args.json);
+    let results = run_fidelity(&cfg, &Scene::Shipped, &settings, |done, results| {
+        let matched = results.iter().filter(|r| r.predicted == r.executed).count();
+        progress.set(done as u64, &format!("{matched} verdicts matched"));
     })?;
+    let matched = results.iter().filter(|r| r.predicted == r.executed).count();
+    progress.finish(&format!("{matched} verdicts matched"));
     let s = summarize(&results);
     let n = s.scenes;
     let (dt, dc) = (s.time_error_s, s.clearance_error_m);

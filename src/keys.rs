@@ -45,7 +45,6 @@ pub fn run_signer(cmd: &SignerCommand) -> anyhow::Result<()> {
     match cmd {
         SignerCommand::New { dir, skill_id } => {
             let s = LocalSigner::generate(dir, skill_id)
-                .map_err(|e| anyhow::anyhow!("{e}"))
                 .with_context(|| format!("making a signer in {}", dir.display()))?;
             println!("local signer for skill {} in {}", s.skill_id(), dir.display());
             Ok(())

@@ -1,5 +1,33 @@
-//! `hrc`: the command-line entry point. It parses arguments and calls into the crates;
-//! every subcommand lives in its own module.
+//! `hrc-engine`: the command line of `hrc`. It parses arguments and calls into the
+//! crates; every subcommand lives in its own module. Users run `hrc` (the launcher,
+//! `src/launcher.rs`), which finds the native libraries and then runs this binary.
+//!
+//! - `up`: `hrc up`, the whole cell in one process on one bus;
+//! - `voice`: `hrc voice` (decision layer, skill endpoint and speech as one node) and
+//!   `hrc operator` (the scripted operator on its own);
+//! - `status`: `hrc status`, the nodes on the bus with their health;
+//! - `keys`: `hrc key new` (the cell key) and `hrc signer new` (a local Alexa-style
+//!   signer);
+//! - `talk`: the text channel, `hrc say` and `hrc shell`;
+//! - `experiment`: `hrc experiment`, the paper's comparative experiment in the twin;
+//! - `anova`: `hrc anova`, single-factor ANOVA from samples or group summaries;
+//! - `spy`: `hrc spy`, lcm-spy with the project's types;
+//! - `logs`: `hrc log record|play|dump`;
+//! - `buscheck`: `hrc bus-check`, latency and loss of the two fast streams;
+//! - `nodes`: `hrc controller` and `hrc sim`, and loading the configuration, the job and
+//!   the scene;
+//! - `reach`: `hrc reach`, the control layer end to end on one position task;
+//! - `predict`: `hrc predict` (the prediction module offline) and `hrc twin`;
+//! - `fidelity`: `hrc fidelity`, how well the twin predicts the simulated robot;
+//! - `bridge`: `hrc bridge ur` and `hrc bridge natnet`, the hardware bridges;
+//! - `shellinfo`: `hrc completions` and `hrc man`, and `hrc setup` when it reaches the
+//!   engine (it hands it to the launcher);
+//! - `setup_args`: the arguments of `hrc setup`, shared with the launcher;
+//! - `bus`: what every command shares: the bus, the cell key, Ctrl-C, and one node run
+//!   on its own;
+//! - `shipped`: the scenario files built into the binary;
+//! - `progress`: progress of long runs on standard error (a bar, or plain lines);
+//! - `logging`: the log subscriber on standard error (`-q`, `-v`, `RUST_LOG`).
 
 mod anova;
 mod bridge;
@@ -12,8 +40,11 @@ mod logging;
 mod logs;
 mod nodes;
 mod predict;
+mod progress;
 mod reach;
+mod setup_args;
 mod shellinfo;
+mod shipped;
 mod spy;
 mod status;
 mod talk;
@@ -104,6 +135,9 @@ enum Command {
     Completions(shellinfo::CompletionsArgs),
     /// Print the manual page hrc(1), or write it and one page per subcommand into a directory.
     Man(shellinfo::ManArgs),
+    /// Install the MuJoCo and LCM copies built into hrc into the data directory (or
+    /// --dir DIR), so that hrc runs without a build tree; done by the launcher.
+    Setup(shellinfo::SetupArgs),
 }
 
 /// `hrc --version`: this build, and the native libraries it runs on (MuJoCo as loaded,
@@ -118,6 +152,23 @@ fn version() -> &'static str {
     let text = format!("{} (MuJoCo {mujoco}, LCM {})", env!("CARGO_PKG_VERSION"), hrc_native::LCM_VERSION);
     // Once per process, for clap's 'static text.
     Box::leak(text.into_boxed_str())
+}
+
+/// The error and its causes in one line, each text once: the libraries' errors name
+/// their cause in their own message and also return it as `source()`, so a cause whose
+/// text the line already ends with is not repeated.
+fn error_text(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if line.is_empty() {
+            line = text;
+        } else if !line.ends_with(&text) {
+            line.push_str(": ");
+            line.push_str(&text);
+        }
+    }
+    line
 }
 
 fn main() {
@@ -137,14 +188,14 @@ fn main() {
         Command::Key(cmd) => keys::run_key(&cmd),
         Command::Signer(cmd) => keys::run_signer(&cmd),
         Command::Anova(args) => anova::run(&args),
-        Command::Experiment(args) => experiment::run(&args),
+        Command::Experiment(args) => experiment::run(&args, g.quiet > g.verbose),
         Command::Say(args) => talk::say(g, &args),
         Command::Shell(args) => talk::shell(g, &args),
         Command::Spy(args) => spy::run(url, &args),
         Command::Log(cmd) => logs::run(url, &cmd),
         Command::BusCheck(args) => buscheck::run(url, &args),
         Command::Predict(args) => predict::run(&args),
-        Command::Fidelity(args) => fidelity::run(&args),
+        Command::Fidelity(args) => fidelity::run(&args, g.quiet > g.verbose),
         Command::Twin(args) => predict::run_twin_node(g, &args),
         Command::Reach(args) => reach::run(g, &args),
         Command::Controller(args) => nodes::run_controller(g, &args),
@@ -152,9 +203,10 @@ fn main() {
         Command::Bridge(cmd) => bridge::run(g, &cmd),
         Command::Completions(args) => shellinfo::completions(&args),
         Command::Man(args) => shellinfo::man(&args),
+        Command::Setup(args) => shellinfo::setup(&args),
     };
     if let Err(e) = result {
-        eprintln!("error: {e:#}");
+        eprintln!("error: {}", error_text(&e));
         std::process::exit(1);
     }
 }

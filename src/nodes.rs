@@ -3,7 +3,7 @@
 //! scene.
 
 use std::net::SocketAddrV4;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{Context, bail};
@@ -11,7 +11,7 @@ use hrc_cell::job::JobScenario;
 use hrc_cell::nodes::{NodeReport, Sim};
 use hrc_config::{CellConfig, Clock, HOME_Q_RAD};
 use hrc_sim::{NatNetFace, Pace, SimNodeConfig, SimRtdeRobot};
-use hrc_twin::{Plant, PlantConfig};
+use hrc_twin::{Plant, PlantConfig, Scene};
 
 use crate::bus::{Global, run_alone};
 
@@ -74,7 +74,7 @@ pub fn run_controller(global: &Global, args: &ControllerArgs) -> anyhow::Result<
 
 #[derive(Debug, clap::Args)]
 pub struct SimArgs {
-    /// Scene (MJCF); default: models/mjcf/scene.xml of this source tree.
+    /// Scene (MJCF); default: the shipped models/mjcf/scene.xml, built into hrc.
     #[arg(long, value_name = "FILE")]
     scene: Option<PathBuf>,
     /// A job scenario: where its bodies start, and its scene changes as the decision
@@ -146,23 +146,11 @@ impl PaceArg {
     }
 }
 
-/// The job `hrc up`, `hrc voice` and `hrc experiment` run when no `--scenario` is given.
-const DEFAULT_JOB: &str = include_str!("../scenarios/paper_job.toml");
-
-/// The job scenario in `path`, or the embedded paper job.
+/// The job scenario in `path` (a file, or the name of a shipped scenario), or the
+/// paper's job when none is given.
 pub fn load_job_scenario(path: Option<&PathBuf>) -> anyhow::Result<JobScenario> {
-    let (text, origin) = match path {
-        Some(p) => {
-            (std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?, p.display().to_string())
-        }
-        None => (DEFAULT_JOB.to_owned(), "scenarios/paper_job.toml (embedded)".to_owned()),
-    };
+    let (text, origin) = crate::shipped::read_scenario(path.map_or(Path::new("paper_job"), PathBuf::as_path))?;
     Ok(JobScenario::from_toml(&text, &origin)?)
-}
-
-/// The scene shipped in this source tree.
-pub fn default_scene() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/mjcf/scene.xml")
 }
 
 pub fn run_sim_node(global: &Global, args: &SimArgs) -> anyhow::Result<()> {
@@ -175,7 +163,7 @@ pub fn run_sim_node(global: &Global, args: &SimArgs) -> anyhow::Result<()> {
     if (args.rtde_only || args.natnet_listen.is_some()) && args.pace != PaceArg::Realtime {
         bail!("--rtde-only and --natnet-listen need --pace realtime (a client sets its own pace)");
     }
-    let scene = args.scene.clone().unwrap_or_else(default_scene);
+    let scene = Scene::file_or_shipped(args.scene.clone());
     let cfg = PlantConfig {
         latency_s: args.latency_ms * 1e-3,
         noise_q_rad: args.noise_q,
@@ -185,7 +173,7 @@ pub fn run_sim_node(global: &Global, args: &SimArgs) -> anyhow::Result<()> {
         seed: args.seed,
         period_s: hrc_twin::plant::UR_PERIOD_S,
     };
-    let mut plant = Plant::from_scene_file(&scene, cfg, HOME_Q_RAD)?;
+    let mut plant = Plant::from_scene(&scene, cfg, HOME_Q_RAD)?;
     let job = args.scenario.as_ref().map(|p| load_job_scenario(Some(p))).transpose()?;
     if let Some(job) = &job {
         for b in &job.bodies {
@@ -243,7 +231,7 @@ pub fn run_sim_node(global: &Global, args: &SimArgs) -> anyhow::Result<()> {
     let bus = global.open(None)?;
     eprintln!(
         "simulated UR10e: {} ({:?}), {}{} at {} Hz",
-        scene.display(),
+        scene,
         args.pace,
         if args.rtde_only { "" } else { "state at 500 Hz on the bus, " },
         if args.natnet_listen.is_some() { "mocap over NatNet" } else { "mocap on the bus" },

@@ -3,20 +3,21 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
 use hrc_cell::nodes::{NodeReport, Twin};
 use hrc_config::{Clock, HOME_Q_RAD, ur10e_model};
+use hrc_twin::Scene;
 use hrc_twin::predictor::{Prediction, Predictor, Reason};
 use hrc_twin::scenario::Scenario;
 use serde_json::json;
 
 use crate::bus::{Global, run_alone};
-use crate::nodes::{SolverArg, default_scene, load_config};
+use crate::nodes::{SolverArg, load_config};
 
 #[derive(Debug, clap::Args)]
 pub struct PredictArgs {
-    /// Scenario file (see scenarios/).
-    #[arg(long, value_name = "FILE")]
+    /// Scenario file, or the name of a shipped one: paper_turtlebot_blocks_place,
+    /// free_path, moving_obstacle, link_only_collision (built into hrc; see scenarios/).
+    #[arg(long, value_name = "FILE|NAME")]
     scenario: PathBuf,
     /// Print one JSON object instead of text.
     #[arg(long)]
@@ -68,14 +69,13 @@ pub fn to_json(p: &Prediction, relaxable: usize) -> serde_json::Value {
 }
 
 pub fn run(args: &PredictArgs) -> anyhow::Result<()> {
-    let text =
-        std::fs::read_to_string(&args.scenario).with_context(|| format!("cannot read {}", args.scenario.display()))?;
-    let scenario = Scenario::from_toml(&text, &args.scenario.display().to_string())?;
+    let (text, origin) = crate::shipped::read_scenario(&args.scenario)?;
+    let scenario = Scenario::from_toml(&text, &origin)?;
     let mut cfg = load_config(args.config.as_ref())?;
     scenario.apply_overrides(&mut cfg);
     let solver = args.solver.choice();
     let relaxable = cfg.obstacles.iter().position(|o| o.relaxable).unwrap_or(0);
-    let predictor = Predictor::new(&default_scene(), cfg, ur10e_model()?, args.threads, solver)?;
+    let predictor = Predictor::new(&Scene::Shipped, cfg, ur10e_model()?, args.threads, solver)?;
     let (snapshot, spec) = scenario.to_request(&predictor, HOME_Q_RAD)?;
     let p = predictor.predict(&snapshot, &spec)?;
     if args.json {
@@ -115,7 +115,7 @@ pub struct TwinArgs {
 
 pub fn run_twin_node(global: &Global, args: &TwinArgs) -> anyhow::Result<()> {
     let cfg = load_config(args.config.as_ref())?;
-    let predictor = Predictor::new(&default_scene(), cfg, ur10e_model()?, args.threads, args.solver.choice())?;
+    let predictor = Predictor::new(&Scene::Shipped, cfg, ur10e_model()?, args.threads, args.solver.choice())?;
     let bus = global.open(None)?;
     eprintln!(
         "twin: answering {} on {} ({} threads, bus {})",

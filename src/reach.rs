@@ -12,10 +12,10 @@ use hrc_cell::nodes::{NodeReport, Sim, sim_config};
 use hrc_config::{Clock, HOME_Q_RAD};
 use hrc_msgs::{channels, hrc};
 use hrc_node::{NodeContext, NodeKind, Shutdown};
-use hrc_twin::{Plant, PlantConfig};
+use hrc_twin::{Plant, PlantConfig, Scene};
 
 use crate::bus::{Global, stop_on_ctrl_c};
-use crate::nodes::{PaceArg, SolverArg, default_scene, load_config};
+use crate::nodes::{PaceArg, SolverArg, load_config};
 
 #[derive(Debug, clap::Args)]
 pub struct ReachArgs {
@@ -80,7 +80,7 @@ pub fn run(global: &Global, args: &ReachArgs) -> anyhow::Result<()> {
     stop_on_ctrl_c(&shutdown)?;
     // The task goes out as the decision layer would send it, signed if there is a key.
     let publisher = NodeContext::new(&lcm, NodeKind::Voice, &shutdown, bus.key.clone());
-    let mut plant = Plant::from_scene_file(&default_scene(), PlantConfig::ideal(), HOME_Q_RAD)?;
+    let mut plant = Plant::from_scene(&Scene::Shipped, PlantConfig::ideal(), HOME_Q_RAD)?;
     plant.set_mocap_pose("turtlebot", [args.turtlebot[0], args.turtlebot[1], 0.096], [1.0, 0.0, 0.0, 0.0])?;
     eprintln!(
         "reach: goal ({:.3}, {:.3}, {:.3}) m, TurtleBot at ({:.2}, {:.2}), speed {:.0} %, {:?} solver",

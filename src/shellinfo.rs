@@ -52,3 +52,25 @@ pub fn man(args: &ManArgs) -> anyhow::Result<()> {
         }
     }
 }
+
+pub use crate::setup_args::SetupArgs;
+
+/// `hrc setup` reached the engine (run directly, not through `hrc`): the launcher
+/// beside it does the installing, so it is run in this process's place.
+pub fn setup(args: &SetupArgs) -> anyhow::Result<()> {
+    use std::os::unix::process::CommandExt;
+    let exe = std::env::current_exe().context("cannot tell where this binary is")?;
+    let launcher = exe.with_file_name("hrc");
+    if !launcher.is_file() {
+        anyhow::bail!(
+            "hrc setup is done by the launcher `hrc`, and {} is missing (build it with `cargo build --bin hrc`)",
+            launcher.display()
+        );
+    }
+    let mut cmd = std::process::Command::new(&launcher);
+    cmd.arg("setup");
+    if let Some(dir) = &args.dir {
+        cmd.arg("--dir").arg(dir);
+    }
+    Err(anyhow::Error::new(cmd.exec()).context(format!("cannot run {}", launcher.display())))
+}

@@ -257,6 +257,7 @@ pub fn run(global: &Global, args: &UpArgs) -> anyhow::Result<()> {
     stop_on_ctrl_c(&shutdown)?;
     let mut opts = CellOptions::new(scenario, mode, endpoint_cfg, listener)?;
     opts.cfg = cfg.clone();
+    opts.scene = hrc_twin::Scene::file_or_shipped(file.as_ref().and_then(|f| f.cell.scene.clone()));
     opts.twin_threads = args.twin_threads;
     opts.sink = sink;
     opts.scripted = scripted;

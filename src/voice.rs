@@ -14,9 +14,10 @@ use hrc_comms::signer::LocalSigner;
 use hrc_comms::sinks::{ConsoleSink, EspeakSink, HomeAssistantSink, SpeechSink};
 use hrc_decision::Mode;
 use hrc_node::NodeKind;
+use hrc_twin::Scene;
 
 use crate::bus::{Global, run_alone};
-use crate::nodes::{default_scene, load_config, load_job_scenario};
+use crate::nodes::{load_config, load_job_scenario};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ModeArg {
@@ -103,9 +104,8 @@ pub fn verification(opts: &VoiceOptions, scripted: bool) -> anyhow::Result<Verif
         return Ok(Verification { verifier: None, signer: None, what: "OFF (--insecure-skip-verification)".into() });
     }
     if let Some(dir) = &opts.local_signer {
-        let v = hrc_comms::signer::verifier_for_dir(dir)
-            .map_err(|e| anyhow::anyhow!("{e}"))
-            .with_context(|| format!("--local-signer {}", dir.display()))?;
+        let v =
+            hrc_comms::signer::verifier_for_dir(dir).with_context(|| format!("--local-signer {}", dir.display()))?;
         return Ok(Verification {
             verifier: Some(Arc::new(v)),
             signer: None,
@@ -115,10 +115,9 @@ pub fn verification(opts: &VoiceOptions, scripted: bool) -> anyhow::Result<Verif
     if scripted {
         let dir = std::env::temp_dir().join(format!("hrc-local-signer-{}", std::process::id()));
         let signer = LocalSigner::generate(&dir, "amzn1.ask.skill.hrc-scripted")
-            .map_err(|e| anyhow::anyhow!("{e}"))
             .context("making the scripted operator's signing certificate")?;
         let _ = std::fs::remove_dir_all(&dir);
-        let verifier = signer.verifier().map_err(|e| anyhow::anyhow!("{e}"))?;
+        let verifier = signer.verifier()?;
         return Ok(Verification {
             verifier: Some(Arc::new(verifier)),
             signer: Some(Arc::new(signer)),
@@ -151,13 +150,13 @@ pub fn sink(opts: &VoiceOptions) -> anyhow::Result<Option<Box<dyn SpeechSink>>> 
     Ok(match opts.speech {
         SpeechArg::None => None,
         SpeechArg::Console => Some(Box::new(ConsoleSink)),
-        SpeechArg::Espeak => Some(Box::new(
-            EspeakSink::new("espeak-ng".into(), opts.speech_wav_dir.clone()).map_err(|e| anyhow::anyhow!("{e}"))?,
-        )),
-        SpeechArg::HomeAssistant => Some(Box::new(
-            HomeAssistantSink::new(&opts.ha_url, &opts.ha_service, opts.ha_target.clone(), &opts.ha_type)
-                .map_err(|e| anyhow::anyhow!("{e}"))?,
-        )),
+        SpeechArg::Espeak => Some(Box::new(EspeakSink::new("espeak-ng".into(), opts.speech_wav_dir.clone())?)),
+        SpeechArg::HomeAssistant => Some(Box::new(HomeAssistantSink::new(
+            &opts.ha_url,
+            &opts.ha_service,
+            opts.ha_target.clone(),
+            &opts.ha_type,
+        )?)),
     })
 }
 
@@ -222,7 +221,7 @@ pub fn run_voice(global: &Global, args: &VoiceArgs) -> anyhow::Result<()> {
         &scenario,
         mode,
         &cfg,
-        &default_scene(),
+        &Scene::Shipped,
         hrc_twin::PlantConfig::ideal(),
         1,
         hrc_bus::now_utime(),
@@ -333,11 +332,7 @@ pub fn run_operator(global: &Global, args: &OperatorArgs) -> anyhow::Result<()> 
             eprintln!("operator: no --signer: requests go unsigned (only an endpoint without verification takes them)");
             None
         }
-        Some(dir) => Some(Arc::new(
-            LocalSigner::load(dir)
-                .map_err(|e| anyhow::anyhow!("{e}"))
-                .with_context(|| format!("--signer {}", dir.display()))?,
-        )),
+        Some(dir) => Some(Arc::new(LocalSigner::load(dir).with_context(|| format!("--signer {}", dir.display()))?)),
     };
     let mut wait_for = vec![NodeKind::Voice, NodeKind::Controller];
     if mode == Mode::Bidirectional {

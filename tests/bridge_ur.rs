@@ -39,8 +39,7 @@ struct Shared {
 fn spawn_robot(shared: Arc<Shared>) -> (thread::JoinHandle<()>, String, String) {
     let (tx, rx) = std::sync::mpsc::channel();
     let handle = thread::spawn(move || {
-        let scene = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/mjcf/scene.xml");
-        let mut plant = Plant::from_scene_file(&scene, PlantConfig::ideal(), HOME).expect("plant");
+        let mut plant = Plant::from_scene(&hrc_twin::Scene::Shipped, PlantConfig::ideal(), HOME).expect("plant");
         let bind = |rtde: &str, script: &str| SimRtdeRobot::bind(rtde, Some(script), true).expect("sim robot");
         let mut robot = Some(bind("127.0.0.1:0", "127.0.0.1:0"));
         let rtde = robot.as_ref().map(|r| r.rtde_addr().to_string()).expect("addr");

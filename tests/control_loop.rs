@@ -13,13 +13,9 @@ use hrc_config::{CellConfig, Clock, SolverChoice};
 use hrc_msgs::{channels, hrc};
 use hrc_node::Shutdown;
 use hrc_sim::Pace;
-use hrc_twin::{Plant, PlantConfig};
+use hrc_twin::{Plant, PlantConfig, Scene};
 
 const HOME: [f64; 6] = hrc_config::HOME_Q_RAD;
-
-fn scene() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/mjcf/scene.xml")
-}
 
 fn task(id: i64, goal: [f64; 3]) -> hrc::ActiveTask {
     hrc_control::position_task(id, goal, 0.01, 1.0)
@@ -46,7 +42,7 @@ fn closed_loop(goal: [f64; 3], turtlebot: [f64; 3], sim_s: f64) -> Run {
     let lcm = Lcm::new(Some("memq://")).expect("memq");
     let shutdown = Shutdown::new();
     let status = lcm.subscribe::<hrc::ControlStatus>(channels::CONTROL_STATUS, 100_000).expect("subscribe");
-    let mut plant = Plant::from_scene_file(&scene(), PlantConfig::ideal(), HOME).expect("scene");
+    let mut plant = Plant::from_scene(&Scene::Shipped, PlantConfig::ideal(), HOME).expect("scene");
     plant.set_mocap_pose("turtlebot", turtlebot, [1.0, 0.0, 0.0, 0.0]).expect("mocap body");
     let contacts = Arc::new(Mutex::new(0usize));
     let mut sim = Sim::new(plant, sim_config(Pace::Lockstep, Some(sim_s)));
@@ -134,7 +130,7 @@ fn the_arm_stops_when_states_stop() {
     let mut c = Composition::new(None);
     c.add(controller([-0.6, -0.4, 0.1], Clock::Wall));
     let controller = c.start(&lcm, &stop_controller).expect("controller up");
-    let plant = Plant::from_scene_file(&scene(), PlantConfig::ideal(), HOME).expect("scene");
+    let plant = Plant::from_scene(&Scene::Shipped, PlantConfig::ideal(), HOME).expect("scene");
     let mut s = Composition::new(None);
     s.add(Sim::new(plant, sim_config(Pace::RealTime, Some(0.5))));
     s.run(&lcm, &stop_sim).expect("sim");
@@ -166,7 +162,7 @@ fn the_controller_answers_each_state_once_and_only_the_watchdog_acts_between_sta
     let statuses = lcm.subscribe::<hrc::ControlStatus>(channels::CONTROL_STATUS, 10_000).expect("subscribe");
     let states = lcm.subscribe::<hrc::Ur10eState>(channels::UR10E_STATE, 10_000).expect("subscribe");
     let shutdown = Shutdown::new();
-    let plant = Plant::from_scene_file(&scene(), PlantConfig::ideal(), HOME).expect("scene");
+    let plant = Plant::from_scene(&Scene::Shipped, PlantConfig::ideal(), HOME).expect("scene");
     let mut c = Composition::new(None);
     c.add(controller([-0.6, -0.4, 0.1], Clock::Wall));
     c.add(Sim::new(plant, sim_config(Pace::RealTime, Some(2.0))));

@@ -19,3 +19,23 @@ fn bad_input_is_refused_before_anything_runs() {
     let (ok, err) = hrc(&["experiment", "--scenario", "/nonexistent/job.toml"]);
     assert!(!ok && err.contains("reading /nonexistent/job.toml"), "{err}");
 }
+
+#[test]
+fn progress_off_a_terminal_is_plain_lines_and_quiet_turns_it_off() {
+    let run = |extra: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_hrc"))
+            .args(extra)
+            .args(["fidelity", "--scenes", "2", "--horizon", "1"])
+            .output()
+            .expect("hrc runs");
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let err = run(&[]);
+    let lines: Vec<&str> = err.lines().collect();
+    assert!(lines.iter().any(|l| l.starts_with("     1/2 scenes, ") && l.contains(" s: ")), "{err}");
+    let last = lines.iter().rev().find(|l| l.contains("scenes done in")).expect("a closing line");
+    assert!(last.starts_with("  2/2 scenes done in ") && last.contains(" verdicts matched"), "{err}");
+    assert!(!err.contains('\r') && !err.contains('\u{1b}'), "no bar drawing off a terminal: {err:?}");
+    assert!(!run(&["-q"]).contains("scenes"), "-q shows no progress");
+}

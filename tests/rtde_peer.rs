@@ -11,7 +11,7 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use hrc_sim::{SimRtdeRobot, serve_rtde};
-use hrc_twin::{Plant, PlantConfig};
+use hrc_twin::{Plant, PlantConfig, Scene};
 
 fn numbers(json: &str, key: &str) -> Vec<f64> {
     let pat = format!("\"{key}\": [");
@@ -40,9 +40,8 @@ fn ur_rtde_reads_the_simulated_robot() {
     let robot = {
         let (stop, log) = (stop.clone(), log.clone());
         thread::spawn(move || {
-            let scene = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/mjcf/scene.xml");
             let mut plant =
-                Plant::from_scene_file(&scene, PlantConfig::ideal(), hrc_config::HOME_Q_RAD).expect("plant");
+                Plant::from_scene(&Scene::Shipped, PlantConfig::ideal(), hrc_config::HOME_Q_RAD).expect("plant");
             let mut r = match SimRtdeRobot::bind("127.0.0.1:30004", None, false) {
                 Ok(r) => {
                     tx.send(Ok(())).expect("send");

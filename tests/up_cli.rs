@@ -38,6 +38,8 @@ fn a_cell_file_with_an_unknown_node_a_missing_address_or_a_bad_value_stops_start
         ),
         ("no-voice", GOOD.replace("[voice]\nlisten = \"127.0.0.1:0\"\nspeech = \"none\"\n", ""), "voice: missing"),
         ("typo", GOOD.replace("[robot]", "[robot]\nhots = \"x\""), "hots"),
+        // The cell file's scene is the one the twin loads.
+        ("scene", format!("{GOOD}[cell]\nscene = \"no-such-scene.xml\"\n"), "no-such-scene.xml"),
     ] {
         let path = dir.join(format!("{name}.toml"));
         std::fs::write(&path, text).expect("write");

@@ -12,6 +12,7 @@ use std::time::Instant;
 
 use hrc_config::SolverChoice;
 use hrc_config::{CellConfig, HOME_Q_RAD, ur10e_model};
+use hrc_twin::Scene;
 use hrc_twin::predictor::Predictor;
 use hrc_twin::scenario::Scenario;
 
@@ -23,7 +24,7 @@ fn median_ms(mut f: impl FnMut() -> f64, runs: usize) -> (f64, f64) {
 
 fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let scene = root.join("models/mjcf/scene.xml");
+    let scene = Scene::Shipped;
     let load = |name: &str| {
         let text = std::fs::read_to_string(root.join("scenarios").join(name)).expect("scenario");
         Scenario::from_toml(&text, name).expect("valid scenario")

@@ -11,7 +11,7 @@ use hrc_comms::signer::LocalSigner;
 
 fn bench(c: &mut Criterion) {
     let dir = std::env::temp_dir().join(format!("hrc-verify-bench-{}", std::process::id()));
-    let signer = Arc::new(LocalSigner::generate(&dir, "amzn1.ask.skill.bench").expect("signer (needs openssl)"));
+    let signer = Arc::new(LocalSigner::generate(&dir, "amzn1.ask.skill.bench").expect("signer"));
     let _ = std::fs::remove_dir_all(&dir);
     let verifier = signer.verifier().expect("verifier");
     let now = hrc_bus::now_utime() / 1_000_000;

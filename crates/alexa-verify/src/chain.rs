@@ -10,7 +10,7 @@ use rustls_pki_types::{CertificateDer, TrustAnchor, UnixTime};
 use tokio::sync::OnceCell;
 use webpki::{EndEntityCert, KeyUsage};
 
-use crate::error::VerifyError;
+use crate::error::{ChainError, VerifyError};
 use crate::fetch::ChainFetcher;
 use crate::url::CertUrl;
 
@@ -31,15 +31,12 @@ impl Chain {
     pub(crate) fn parse(pem: &[u8]) -> Result<Self, VerifyError> {
         let certs = CertificateDer::pem_slice_iter(pem)
             .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| VerifyError::InvalidCertChain(e.to_string()))?;
+            .map_err(|e| VerifyError::InvalidCertChain(ChainError::Pem(Arc::new(e))))?;
         if certs.is_empty() {
-            return Err(VerifyError::InvalidCertChain("no certificate".into()));
+            return Err(VerifyError::InvalidCertChain(ChainError::NoCertificate));
         }
         if certs.len() > MAX_CHAIN_CERTS {
-            return Err(VerifyError::InvalidCertChain(format!(
-                "{} certificates, at most {MAX_CHAIN_CERTS} accepted",
-                certs.len()
-            )));
+            return Err(VerifyError::InvalidCertChain(ChainError::TooManyCertificates { count: certs.len() }));
         }
         let chain = Self { certs };
         chain.leaf()?;
@@ -47,8 +44,8 @@ impl Chain {
     }
 
     fn leaf(&self) -> Result<EndEntityCert<'_>, VerifyError> {
-        let first = self.certs.first().ok_or_else(|| VerifyError::InvalidCertChain("no certificate".into()))?;
-        EndEntityCert::try_from(first).map_err(|e| VerifyError::InvalidCertChain(format!("leaf: {e}")))
+        let first = self.certs.first().ok_or(VerifyError::InvalidCertChain(ChainError::NoCertificate))?;
+        EndEntityCert::try_from(first).map_err(|e| VerifyError::InvalidCertChain(ChainError::Leaf(e)))
     }
 
     /// The certificate checks, then the signature, at the request's time: every certificate
@@ -89,7 +86,7 @@ fn map_path_error(error: webpki::Error) -> VerifyError {
         webpki::Error::CertExpired { .. } => VerifyError::CertExpired,
         webpki::Error::CertNotValidYet { .. } => VerifyError::CertNotYetValid,
         webpki::Error::UnknownIssuer => VerifyError::UntrustedCertChain,
-        other => VerifyError::CertChainRejected(other.to_string()),
+        other => VerifyError::CertChainRejected(other),
     }
 }
 
@@ -221,10 +218,21 @@ mod tests {
     fn too_many_certificates_are_refused() {
         let one = "-----BEGIN CERTIFICATE-----\nMAA=\n-----END CERTIFICATE-----\n";
         let pem = one.repeat(MAX_CHAIN_CERTS + 1);
-        match Chain::parse(pem.as_bytes()) {
-            Err(VerifyError::InvalidCertChain(detail)) => assert!(detail.contains("at most"), "{detail}"),
-            other => panic!("{other:?}"),
-        }
+        let e = Chain::parse(pem.as_bytes()).expect_err("too many");
+        assert_eq!(e, VerifyError::InvalidCertChain(ChainError::TooManyCertificates { count: MAX_CHAIN_CERTS + 1 }));
+        assert!(e.to_string().contains("11 certificates, at most 10 accepted"), "{e}");
+    }
+
+    #[test]
+    fn a_malformed_chain_keeps_the_parsers_error_as_its_source() {
+        use std::error::Error;
+        let e = Chain::parse(b"-----BEGIN CERTIFICATE-----\n!!!!\n-----END CERTIFICATE-----\n").expect_err("bad PEM");
+        assert!(matches!(&e, VerifyError::InvalidCertChain(ChainError::Pem(_))), "{e:?}");
+        let chain = e.source().expect("the chain error is the source");
+        assert!(chain.source().is_some_and(|pem| pem.downcast_ref::<rustls_pki_types::pem::Error>().is_some()));
+        let e = Chain::parse(b"-----BEGIN CERTIFICATE-----\nMAA=\n-----END CERTIFICATE-----\n").expect_err("bad DER");
+        assert!(matches!(&e, VerifyError::InvalidCertChain(ChainError::Leaf(_))), "{e:?}");
+        assert!(e.source().and_then(Error::source).is_some_and(|w| w.downcast_ref::<webpki::Error>().is_some()));
     }
 
     #[test]

@@ -2,6 +2,7 @@
 
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use rustls_pki_types::CertificateDer;
 use rustls_pki_types::pem::PemObject;
@@ -78,7 +79,7 @@ impl VerifierConfig {
 pub fn load_trust_roots_pem(bytes: &[u8]) -> Result<Vec<CertificateDer<'static>>, ConfigError> {
     let certs = CertificateDer::pem_slice_iter(bytes)
         .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| ConfigError::Pem(e.to_string()))?;
+        .map_err(|e| ConfigError::Pem(Arc::new(e)))?;
     if certs.is_empty() {
         return Err(ConfigError::NoCertificatesInPem);
     }
@@ -87,7 +88,7 @@ pub fn load_trust_roots_pem(bytes: &[u8]) -> Result<Vec<CertificateDer<'static>>
 
 /// [`load_trust_roots_pem`] on a file's contents.
 pub fn load_trust_roots_file(path: &Path) -> Result<Vec<CertificateDer<'static>>, ConfigError> {
-    let bytes = std::fs::read(path).map_err(|e| ConfigError::Io { path: path.to_path_buf(), error: e.to_string() })?;
+    let bytes = std::fs::read(path).map_err(|e| ConfigError::Io { path: path.to_path_buf(), source: Arc::new(e) })?;
     load_trust_roots_pem(&bytes)
 }
 
@@ -118,6 +119,7 @@ fn pick_bundle(env: Option<OsString>, exists: impl Fn(&Path) -> bool) -> Result<
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rustls_pki_types::pem;
 
     fn config() -> VerifierConfig {
         VerifierConfig::new(vec!["amzn1.ask.skill.test".into()], vec![CertificateDer::from(vec![0x30, 0x00])])
@@ -170,7 +172,9 @@ mod tests {
         let broken = b"-----BEGIN CERTIFICATE-----\n!!!!\n-----END CERTIFICATE-----\n";
         assert!(matches!(load_trust_roots_pem(broken), Err(ConfigError::Pem(_))));
         let unterminated = b"-----BEGIN CERTIFICATE-----\nMAA=\n";
-        assert!(matches!(load_trust_roots_pem(unterminated), Err(ConfigError::Pem(_))));
+        let e = load_trust_roots_pem(unterminated).expect_err("unterminated");
+        assert!(matches!(e, ConfigError::Pem(_)), "{e:?}");
+        assert!(std::error::Error::source(&e).is_some_and(|s| s.downcast_ref::<pem::Error>().is_some()), "{e:?}");
     }
 
     #[test]
@@ -186,7 +190,13 @@ mod tests {
     #[test]
     fn missing_file_is_an_io_error() {
         let path = Path::new("no-such-dir-hrc-alexa-verify/bundle.pem");
-        assert!(matches!(load_trust_roots_file(path), Err(ConfigError::Io { .. })));
+        let e = load_trust_roots_file(path).expect_err("no such file");
+        assert!(
+            matches!(&e, ConfigError::Io { path: p, source } if p == path && source.kind() == std::io::ErrorKind::NotFound)
+        );
+        let source = std::error::Error::source(&e).expect("the OS error is the source");
+        assert!(source.downcast_ref::<std::io::Error>().is_some(), "{source:?}");
+        assert!(e.to_string().starts_with("cannot read no-such-dir-hrc-alexa-verify/bundle.pem: "), "{e}");
     }
 
     #[test]

@@ -73,7 +73,7 @@ impl HttpsFetcher {
         let provider = Arc::new(rustls::crypto::ring::default_provider());
         let mut config = ClientConfig::builder_with_provider(provider)
             .with_safe_default_protocol_versions()
-            .map_err(|e| ConfigError::Tls(e.to_string()))?
+            .map_err(ConfigError::Tls)?
             .with_root_certificates(store)
             .with_no_client_auth();
         config.alpn_protocols = vec![b"http/1.1".to_vec()];
@@ -115,28 +115,32 @@ impl HttpsFetcher {
             Some(addr) => TcpStream::connect(addr).await,
             None => TcpStream::connect((url.host(), url.port())).await,
         }
-        .map_err(|e| FetchError::Connect(e.to_string()))?;
+        .map_err(|e| FetchError::Connect(Arc::new(e)))?;
         // Nagle only delays the one small request.
         let _ = tcp.set_nodelay(true);
-        let name = ServerName::try_from(url.host()).map_err(|e| FetchError::Tls(e.to_string()))?.to_owned();
-        self.tls.connect(name, tcp).await.map_err(|e| FetchError::Tls(e.to_string()))
+        let tls = |e| FetchError::Tls(Arc::new(e));
+        let name = ServerName::try_from(url.host())
+            .map_err(|e| tls(std::io::Error::new(std::io::ErrorKind::InvalidInput, e)))?
+            .to_owned();
+        self.tls.connect(name, tcp).await.map_err(tls)
     }
 
     async fn get(&self, url: &CertUrl) -> Result<Vec<u8>, FetchError> {
+        fn http(e: impl std::error::Error + Send + Sync + 'static) -> FetchError {
+            FetchError::Http(Arc::new(e))
+        }
         let tls =
             tokio::time::timeout(self.connect_timeout, self.connect(url)).await.map_err(|_| FetchError::Timeout)??;
         let (mut sender, connection) =
-            hyper::client::conn::http1::handshake::<_, Empty<&'static [u8]>>(TokioIo::new(tls))
-                .await
-                .map_err(|e| FetchError::Http(e.to_string()))?;
+            hyper::client::conn::http1::handshake::<_, Empty<&'static [u8]>>(TokioIo::new(tls)).await.map_err(http)?;
         let _connection = AbortOnDrop(tokio::spawn(connection));
         let request = http::Request::get(url.path())
             .header(http::header::HOST, url.host())
             .header(http::header::USER_AGENT, concat!("hrc-alexa-verify/", env!("CARGO_PKG_VERSION")))
             .header(http::header::ACCEPT, "*/*")
             .body(Empty::new())
-            .map_err(|e| FetchError::Http(e.to_string()))?;
-        let response = sender.send_request(request).await.map_err(|e| FetchError::Http(e.to_string()))?;
+            .map_err(http)?;
+        let response = sender.send_request(request).await.map_err(http)?;
         if response.status() != http::StatusCode::OK {
             return Err(FetchError::Status(response.status().as_u16()));
         }
@@ -152,7 +156,7 @@ impl HttpsFetcher {
             if e.downcast_ref::<LengthLimitError>().is_some() {
                 FetchError::TooLarge { limit: self.max_body }
             } else {
-                FetchError::Http(e.to_string())
+                FetchError::Http(Arc::from(e))
             }
         })?;
         Ok(body.to_bytes().to_vec())

@@ -31,6 +31,16 @@
 //! 6. **Skill ID**: `context.System.application.applicationId`, or when that is absent
 //!    `session.application.applicationId`, must be in the allowlist.
 //!
+//! The modules are private; what they define is re-exported here:
+//!
+//! - `url`: [`CertUrl`], the strict parser of rule 2;
+//! - `fetch`: the [`ChainFetcher`] trait and [`HttpsFetcher`] (hyper over tokio-rustls
+//!   with *ring*);
+//! - `chain`: rules 3 and 4: the parsed chain, its checks on every use, and the cache;
+//! - `timestamp`: rule 5's `request.timestamp` parsing, without a date crate;
+//! - `config`: [`VerifierConfig`] and loading trust roots from PEM bundles;
+//! - `error`: [`VerifyError`], [`ChainError`], [`FetchError`], [`ConfigError`].
+//!
 //! ```no_run
 //! # async fn example(headers: http::HeaderMap, body: Vec<u8>) -> Result<(), Box<dyn std::error::Error>> {
 //! use std::sync::Arc;
@@ -68,7 +78,7 @@ pub use crate::config::{
     DEFAULT_TOLERANCE_MS, MAX_TOLERANCE_MS, SKILL_EVENT_TOLERANCE_MS, SYSTEM_BUNDLE_PATHS, VerifierConfig,
     load_system_trust_roots, load_trust_roots_file, load_trust_roots_pem, system_trust_bundle_path,
 };
-pub use crate::error::{ConfigError, FetchError, VerifyError};
+pub use crate::error::{ChainError, ConfigError, FetchError, VerifyError};
 pub use crate::fetch::{ChainFetcher, FetchFuture, HttpsFetcher};
 pub use crate::url::{CERT_HOST, CERT_PATH_PREFIX, CERT_PORT, CertUrl, CertUrlError, MAX_CERT_URL_LEN};
 pub use rustls_pki_types::CertificateDer;
@@ -290,11 +300,11 @@ mod tests {
             VerifyError::InvalidCertUrl(CertUrlError::WrongHost),
             VerifyError::SignatureNotBase64,
             VerifyError::FetchFailed(FetchError::Timeout),
-            VerifyError::InvalidCertChain(String::new()),
+            VerifyError::InvalidCertChain(ChainError::NoCertificate),
             VerifyError::CertExpired,
             VerifyError::CertNotYetValid,
             VerifyError::UntrustedCertChain,
-            VerifyError::CertChainRejected(String::new()),
+            VerifyError::CertChainRejected(webpki::Error::CaUsedAsEndEntity),
             VerifyError::WrongCertSubject,
             VerifyError::BadSignature,
             VerifyError::BodyNotJson,

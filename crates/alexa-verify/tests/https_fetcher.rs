@@ -197,6 +197,11 @@ async fn server_certificate_from_an_untrusted_ca_is_refused() {
     let result = fetcher(&server).fetch(&url("valid.pem")).await;
     assert!(matches!(&result, Err(FetchError::Tls(_))), "{result:?}");
     assert!(server.seen.lock().unwrap().is_empty(), "no request was sent");
+    // The handshake's I/O error is the source, rustls' own error inside it.
+    let error = result.unwrap_err();
+    let source = std::error::Error::source(&error).expect("the TLS error is the source");
+    let io = source.downcast_ref::<std::io::Error>().expect("an I/O error");
+    assert!(io.get_ref().is_some_and(|inner| inner.is::<tokio_rustls::rustls::Error>()), "{io:?}");
 }
 
 #[tokio::test]
@@ -223,7 +228,12 @@ async fn refused_connection_is_a_connect_error() {
     drop(listener);
     let fetcher = HttpsFetcher::new(std::slice::from_ref(&pki().root)).unwrap().with_connect_override(addr);
     let result = fetcher.fetch(&url("valid.pem")).await;
-    assert!(matches!(&result, Err(FetchError::Connect(_))), "{result:?}");
+    assert!(
+        matches!(&result, Err(FetchError::Connect(e)) if e.kind() == std::io::ErrorKind::ConnectionRefused),
+        "{result:?}"
+    );
+    let error = result.unwrap_err();
+    assert!(std::error::Error::source(&error).is_some_and(|s| s.downcast_ref::<std::io::Error>().is_some()));
 }
 
 #[test]

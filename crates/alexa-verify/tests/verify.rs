@@ -1,5 +1,5 @@
-//! `Verifier::verify` end to end over a test PKI made by openssl: headers, URL rules,
-//! certificate variants, signatures, timestamps, skill IDs, the chain cache.
+//! `Verifier::verify` end to end over a test PKI made in-process (rcgen, rsa): headers,
+//! URL rules, certificate variants, signatures, timestamps, skill IDs, the chain cache.
 
 #![allow(clippy::unwrap_used, reason = "test helpers outside #[test] functions unwrap too")]
 

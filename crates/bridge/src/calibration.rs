@@ -32,16 +32,33 @@ pub struct Calibration {
 }
 
 /// A calibration file that cannot be used; the message names the field.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct CalibrationError(pub String);
-
-impl std::fmt::Display for CalibrationError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CalibrationError {
+    /// The text is not TOML, or not a calibration (unknown or mistyped fields).
+    #[error("calibration: {0}")]
+    Toml(#[source] toml::de::Error),
+    /// `transform.rotation_wxyz` is not a unit quaternion.
+    #[error("calibration: transform.rotation_wxyz must be a unit quaternion (norm {norm})")]
+    NotUnitRotation {
+        /// The quaternion given (w, x, y, z).
+        rotation_wxyz: [f64; 4],
+        /// Its norm.
+        norm: f64,
+    },
+    /// `transform.translation_m` has a NaN or infinite coordinate.
+    #[error("calibration: transform.translation_m must be finite")]
+    TranslationNotFinite {
+        /// The translation given, m.
+        translation_m: [f64; 3],
+    },
+    /// A streamed body is mapped to the empty name.
+    #[error("calibration: bodies.\"{body}\" maps to an empty name")]
+    EmptyName {
+        /// The streamed body's name.
+        body: String,
+    },
 }
-
-impl std::error::Error for CalibrationError {}
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -66,25 +83,23 @@ impl Calibration {
 
     /// Parses a calibration file's text.
     pub fn from_toml(text: &str) -> Result<Calibration, CalibrationError> {
-        let f: File = toml::from_str(text).map_err(|e| CalibrationError(format!("calibration: {e}")))?;
+        let f: File = toml::from_str(text).map_err(CalibrationError::Toml)?;
         let mut c = Calibration::identity();
         if let Some(t) = f.transform {
             let [w, x, y, z] = t.rotation_wxyz;
             let norm = (w * w + x * x + y * y + z * z).sqrt();
             if !(norm.is_finite() && (norm - 1.0).abs() < 1e-3) {
-                return Err(CalibrationError(format!(
-                    "calibration: transform.rotation_wxyz must be a unit quaternion (norm {norm})"
-                )));
+                return Err(CalibrationError::NotUnitRotation { rotation_wxyz: t.rotation_wxyz, norm });
             }
             if !t.translation_m.iter().all(|v| v.is_finite()) {
-                return Err(CalibrationError("calibration: transform.translation_m must be finite".into()));
+                return Err(CalibrationError::TranslationNotFinite { translation_m: t.translation_m });
             }
             c.rotation = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
             c.translation_m = Vector3::from(t.translation_m);
         }
         for (from, to) in &f.bodies {
             if to.is_empty() {
-                return Err(CalibrationError(format!("calibration: bodies.\"{from}\" maps to an empty name")));
+                return Err(CalibrationError::EmptyName { body: from.clone() });
             }
         }
         c.names = f.bodies;
@@ -138,7 +153,22 @@ mod tests {
             ("[transfrom]\n", "transfrom"),
         ] {
             let e = Calibration::from_toml(text).expect_err(text);
-            assert!(e.0.contains(needle), "{text}: {e}");
+            assert!(e.to_string().contains(needle), "{text}: {e}");
         }
+    }
+
+    #[test]
+    fn bad_files_carry_their_data_and_a_toml_error_its_source() {
+        let e = Calibration::from_toml(
+            "[transform]\nrotation_wxyz = [2.0, 0.0, 0.0, 0.0]\ntranslation_m = [0.0, 0.0, 0.0]\n",
+        )
+        .expect_err("not a unit quaternion");
+        assert_eq!(e, CalibrationError::NotUnitRotation { rotation_wxyz: [2.0, 0.0, 0.0, 0.0], norm: 2.0 });
+        let e = Calibration::from_toml("[bodies]\n\"a\" = \"\"\n").expect_err("empty name");
+        assert_eq!(e, CalibrationError::EmptyName { body: "a".into() });
+        let e = Calibration::from_toml("[transfrom]\n").expect_err("unknown section");
+        assert!(matches!(e, CalibrationError::Toml(_)), "{e:?}");
+        let source = std::error::Error::source(&e).expect("the TOML error is the source");
+        assert!(source.to_string().contains("transfrom"), "{source}");
     }
 }

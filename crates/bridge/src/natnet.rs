@@ -46,18 +46,18 @@ pub struct NatNetBridgeStats {
     pub decode_errors: u64,
 }
 
-/// A bus error, the only way the bridge itself fails (the device's errors are reported
-/// in its status and retried).
-#[derive(Debug)]
-pub struct BridgeError(pub String);
-
-impl std::fmt::Display for BridgeError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
+/// How a bridge itself fails: the bus, or (the UR bridge) its program. The device's
+/// errors are reported in its status and retried.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum BridgeError {
+    /// Publishing or subscribing failed.
+    #[error("bus: {0}")]
+    Bus(#[source] hrc_bus::BusError),
+    /// The UR bridge's program could not be made from its settings.
+    #[error("program: {0}")]
+    Program(#[source] hrc_rtde::script::ScriptError),
 }
-
-impl std::error::Error for BridgeError {}
 
 /// A NatNet frame as the bus's mocap frame; bodies named by `names` (the model
 /// definitions' ids → names), then the calibration.
@@ -123,7 +123,7 @@ pub fn run(ctx: &NodeContext, cfg: &NatNetBridgeConfig) -> Result<NatNetBridgeSt
     let node = &ctx.health;
     let out_mocap = node.stream(channels::MOCAP, Direction::Out);
     node.ready();
-    let bus = |e: hrc_bus::BusError| BridgeError(format!("bus: {e}"));
+    let bus = BridgeError::Bus;
     let mut health = Health::new(NAME);
     let mut stats = NatNetBridgeStats::default();
     let mut seq = 0i64;

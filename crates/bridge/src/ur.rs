@@ -284,7 +284,7 @@ struct Bus<'a> {
 /// after the first has been silent for [`hrc_node::SOURCE_SWITCH_US`].
 pub fn run(ctx: &NodeContext, cfg: &UrBridgeConfig) -> Result<UrBridgeStats, BridgeError> {
     let lcm = &ctx.lcm;
-    let bus = |e: hrc_bus::BusError| BridgeError(format!("bus: {e}"));
+    let bus = BridgeError::Bus;
     let commands =
         ctx.subscribe_one_source::<hrc::JointVelocityCommand>(channels::JOINT_VELOCITY_COMMAND, 64).map_err(bus)?;
     let h = &ctx.health;
@@ -300,7 +300,7 @@ pub fn run(ctx: &NodeContext, cfg: &UrBridgeConfig) -> Result<UrBridgeStats, Bri
     // Commands are dispatched on a thread of their own: the RTDE loop must answer every
     // package within the program's watchdog and never waits for the bus.
     let _dispatcher = lcm.spawn_dispatcher();
-    let program = script::program(&cfg.script).map_err(|e| BridgeError(format!("program: {e}")))?;
+    let program = script::program(&cfg.script).map_err(BridgeError::Program)?;
     let mut health = Health::new(NAME);
     let mut stats = UrBridgeStats::default();
     let mut seq = 0i64;
@@ -393,7 +393,7 @@ fn session(
         version.bugfix,
         if cfg.script_addr.is_some() { ", program sent to the robot" } else { "" }
     );
-    let bus = |e: hrc_bus::BusError| SessionEnd::Bus(BridgeError(format!("bus: {e}")));
+    let bus = |e: hrc_bus::BusError| SessionEnd::Bus(BridgeError::Bus(e));
     let log_text = |stats: &mut UrBridgeStats, t: hrc_rtde::TextMessage| {
         stats.text_messages += 1;
         tracing::info!("{NAME}: controller says ({:?}, {}): {}", t.level, t.source, t.message);

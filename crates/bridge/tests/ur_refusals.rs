@@ -102,3 +102,20 @@ fn an_older_controller_streams_at_125_hz() {
         assert!((d - 0.008).abs() < 1e-9, "states {d} s apart");
     }
 }
+
+#[test]
+fn a_program_that_cannot_be_made_fails_the_bridge_with_the_script_error_as_its_source() {
+    let lcm = Lcm::new(Some("memq://")).expect("lcm");
+    let ctx = hrc_node::NodeContext::new(&lcm, hrc_node::NodeKind::BridgeUr, &hrc_node::Shutdown::new(), None);
+    let cfg = UrBridgeConfig {
+        rtde_addr: "127.0.0.1:9".into(),
+        script_addr: None,
+        script: hrc_rtde::script::ScriptConfig { speedj_periods: 0, ..script_config() },
+        timeout: Duration::from_millis(100),
+        retry: Duration::from_millis(100),
+    };
+    let e = run(&ctx, &cfg).expect_err("speedj_periods = 0 is refused");
+    assert!(matches!(e, hrc_bridge::natnet::BridgeError::Program(_)), "{e:?}");
+    let source = std::error::Error::source(&e).expect("the script error is the source");
+    assert!(source.to_string().contains("speedj_periods"), "{source}");
+}

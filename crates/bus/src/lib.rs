@@ -12,6 +12,12 @@
 //!   [`Lcm::spawn_dispatcher`] (a background thread), or [`Subscription::recv_timeout`]
 //!   which dispatches itself when nobody else does; under tokio, [`AsyncDispatcher`]
 //!   waits on LCM's file descriptor and [`Subscription::recv`] is `async`.
+//! - [`auth`]: the cell key ([`auth::CellKey`]) and the `auth_t` field of the channels
+//!   that can move the arm: [`auth::Signer`] stamps it, [`auth::Guard`] drops at a
+//!   receiver what it must not take (unsigned, bad MAC, replayed, a second sender).
+//! - [`log`]: LCM event logs read by the project itself, every length checked before it
+//!   is trusted ([`log::LogReader`], [`log::validate`]).
+//! - `ffi`: the part of liblcm's C API (LCM 1.5.3) this crate uses.
 //!
 //! # Thread safety
 //! liblcm synchronises publish, subscribe and unsubscribe internally; its handle call

@@ -14,8 +14,26 @@
 //! their active-set method; the least-squares problems on the passive set are solved by
 //! modified Gram–Schmidt QR. Finite termination; an iteration cap turns cycling into a
 //! `NumericalFailure` status. All storage is allocated in [`ActiveSetSolver::new`].
+//!
+//! **Stopping at the certificate.** In exact arithmetic the NNLS residual never grows
+//! from one iteration to the next and is bounded below by zero, so once it is below
+//! `INCONSISTENT_RESIDUAL` (1e-9) the verdict is "infeasible" whatever the remaining
+//! iterations do, and the iteration stops there. Continuing is harmful: at a residual of
+//! ~1e-13 the gradient `w = −Ẽᵀ r` is rounding noise of the order of the 1e-14
+//! threshold, so columns were taken by noise; the least-squares problem on them was
+//! nearly singular (multipliers of ~1e15), the residual jumped back to O(1) and the
+//! iteration cycled to its cap. That happened on 63 of the 800,000 random CBF-QPs of
+//! `solvers_agree.rs`'s seeds 1–80 (all infeasible; the solver reported
+//! `NumericalFailure`, a lost control period, instead of `Infeasible`).
 
 use crate::qp::{Qp, QpSolver, QpStatus, dot};
+
+/// An NNLS residual `‖Ẽ u − e‖` below this is the certificate that the rows are
+/// inconsistent. For consistent rows the optimal residual is `1 / √(1 + ‖y‖²)`, `y` the
+/// least-distance solution (`‖y‖² = xᵀ G x + 2 aᵀ x + aᵀ G⁻¹ a`, i.e. `2 f(x)` for the
+/// CBF-QP, whose `a` is zero), so the bound stands for `‖y‖ > 10⁹`. The largest
+/// objective among the random CBF-QPs of `solvers_agree.rs` is ~10⁶ (`‖y‖ ≈ 1.4·10³`).
+const INCONSISTENT_RESIDUAL: f64 = 1e-9;
 
 /// The solver and its workspace, sized for problems up to `max_n` variables and `max_m` rows.
 #[derive(Debug, Clone)]
@@ -35,6 +53,9 @@ pub struct ActiveSetSolver {
     rhs: Vec<f64>,
     resid: Vec<f64>,
     kkt: Vec<f64>,
+    /// Row interchanges of the KKT factorisation, and the refinement's residual.
+    perm: Vec<usize>,
+    refine: Vec<f64>,
     sol: Vec<f64>,
     xp: Vec<f64>,
     /// The passive set of the previous solve, tried first (warm start).
@@ -62,6 +83,8 @@ impl ActiveSetSolver {
             rhs: vec![0.0; p],
             resid: vec![0.0; p],
             kkt: vec![0.0; (2 * max_n) * (2 * max_n + 1)],
+            perm: vec![0; 2 * max_n],
+            refine: vec![0.0; 2 * max_n],
             sol: vec![0.0; 2 * max_n],
             xp: vec![0.0; max_n],
             warm: Vec::with_capacity(max_n + 1),
@@ -144,10 +167,17 @@ impl ActiveSetSolver {
     /// [C_A       0   ] [λ] = [b_A],
     /// ```
     ///
-    /// by Gaussian elimination with partial pivoting. The least-distance form loses
-    /// digits when a slack is large (its variable is scaled by `√(2 l)`); the original
-    /// variables do not. Kept if the multipliers are non-negative and the point is at
-    /// least as feasible as the NNLS answer, or feasible to 1e-9 (relative).
+    /// by Gaussian elimination with partial pivoting and one step of iterative
+    /// refinement. The least-distance form loses digits when a slack is large (its
+    /// variable is scaled by `√(2 l)`); the original variables do not. The refinement
+    /// matters when the multipliers are large: with an obstacle row that barely depends
+    /// on the one joint the acceleration bounds leave free, they reach 1e8, and the
+    /// elimination's rounding then left an active row violated by 1e-8 (a point 5e-5
+    /// from the optimum); after one step the active rows hold to rounding, and no answer
+    /// of `solvers_agree.rs`'s seeds 1–80 is more than 1.5e-10 from the reference's,
+    /// which refines twice (a second step would cost about 0.2 µs). Kept if the
+    /// multipliers are non-negative and the point is at least as feasible as the NNLS
+    /// answer, or feasible to 1e-9 (relative).
     fn polish(&mut self, qp: &Qp, p: usize, x: &mut [f64]) {
         let n = p - 1;
         let k = self.list.len();
@@ -171,12 +201,15 @@ impl ActiveSetSolver {
             }
             kkt[(n + r) * w + s] = qp.b[i];
         }
+        // P K = L U in place (whole rows are swapped, so the multipliers stored below
+        // the diagonal follow their rows), the right-hand side eliminated alongside.
         for col in 0..s {
             let (piv, big) =
                 (col..s).map(|r| (r, kkt[r * w + col].abs())).fold((col, 0.0), |a, b| if b.1 > a.1 { b } else { a });
             if big.is_nan() || big < 1e-14 {
                 return;
             }
+            self.perm[col] = piv;
             if piv != col {
                 for c in 0..w {
                     kkt.swap(piv * w + c, col * w + c);
@@ -186,10 +219,11 @@ impl ActiveSetSolver {
             for r in col + 1..s {
                 let f = kkt[r * w + col] / d;
                 if f != 0.0 {
-                    for c in col..w {
+                    for c in col + 1..w {
                         kkt[r * w + c] -= f * kkt[col * w + c];
                     }
                 }
+                kkt[r * w + col] = f;
             }
         }
         for r in (0..s).rev() {
@@ -198,6 +232,35 @@ impl ActiveSetSolver {
                 v -= kkt[r * w + c] * self.sol[c];
             }
             self.sol[r] = v / kkt[r * w + r];
+        }
+        // One step of iterative refinement: ρ = rhs − K sol, from the problem itself,
+        // then K d = ρ by the factors and sol += d.
+        let (sol, rho) = (&self.sol, &mut self.refine);
+        for j in 0..n {
+            rho[j] = -qp.a[j] - qp.g[j] * sol[j];
+        }
+        for (r, &i) in self.list.iter().enumerate() {
+            let row = qp.row(i);
+            let mut ci = 0.0;
+            for j in 0..n {
+                rho[j] += row[j] * sol[n + r];
+                ci += row[j] * sol[j];
+            }
+            rho[n + r] = qp.b[i] - ci;
+        }
+        for col in 0..s {
+            rho.swap(col, self.perm[col]);
+        }
+        for r in 0..s {
+            let l: f64 = self.kkt[r * w..r * w + r].iter().zip(&rho[..r]).map(|(l, y)| l * y).sum();
+            rho[r] -= l;
+        }
+        for r in (0..s).rev() {
+            let u: f64 = self.kkt[r * w + r + 1..r * w + s].iter().zip(&rho[r + 1..s]).map(|(u, y)| u * y).sum();
+            rho[r] = (rho[r] - u) / self.kkt[r * w + r];
+        }
+        for (v, d) in self.sol[..s].iter_mut().zip(&self.refine[..s]) {
+            *v += d;
         }
         let lam_max = self.sol[n..s].iter().fold(0.0f64, |a, l| a.max(l.abs()));
         if self.sol[..s].iter().any(|v| !v.is_finite()) || self.sol[n..s].iter().any(|l| *l < -1e-9 * (1.0 + lam_max)) {
@@ -277,6 +340,10 @@ impl QpSolver for ActiveSetSolver {
         let mut failed = false;
         'outer: loop {
             self.residual(p, m);
+            if dot(&self.resid[..p], &self.resid[..p]).sqrt() < INCONSISTENT_RESIDUAL {
+                // Lawson and Hanson's certificate of inconsistency (see the module doc).
+                break;
+            }
             // w = Ẽᵀ (e − Ẽ u) = −Ẽᵀ r.
             let mut best = None;
             let mut best_w = 1e-14;
@@ -356,7 +423,7 @@ impl QpSolver for ActiveSetSolver {
         let rnorm = dot(&self.resid[..p], &self.resid[..p]).sqrt();
         // A vanishing residual is Lawson and Hanson's certificate of inconsistency; it
         // is also where a breakdown of the passive-set factorisation happens.
-        if rnorm < 1e-9 || rn.abs() < 1e-12 {
+        if rnorm < INCONSISTENT_RESIDUAL || rn.abs() < 1e-12 {
             return QpStatus::Infeasible;
         }
         if failed {
@@ -370,8 +437,7 @@ impl QpSolver for ActiveSetSolver {
         // polish: solve the equality-constrained problem on the active set found.
         self.polish(qp, p, x);
         // Guard against an inaccurate answer near infeasibility.
-        let scale = 1.0 + qp.b[..m].iter().fold(0.0f64, |s, v| s.max(v.abs()));
-        if qp.max_violation(x) > 1e-7 * scale {
+        if qp.max_violation(x) > qp.feasibility_tolerance() {
             return QpStatus::Infeasible;
         }
         QpStatus::Solved

@@ -149,6 +149,12 @@ impl Qp {
         (0..self.m).map(|i| self.b[i] - dot(self.row(i), &x[..self.n])).fold(0.0, f64::max)
     }
 
+    /// The largest violation a point may have and still count as feasible:
+    /// `1e-7 (1 + max_i |b_i|)`. Both solvers refuse to call a point `Solved` beyond it.
+    pub fn feasibility_tolerance(&self) -> f64 {
+        1e-7 * (1.0 + self.b[..self.m].iter().fold(0.0f64, |s, v| s.max(v.abs())))
+    }
+
     /// Whether every coefficient is finite and the Hessian positive.
     pub fn is_well_formed(&self) -> bool {
         self.g[..self.n].iter().all(|v| v.is_finite() && *v > 0.0)

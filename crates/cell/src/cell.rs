@@ -6,7 +6,6 @@
 //! Motive over NatNet; the controller, the twin and the voice layer (decision layer,
 //! skill endpoint, speech) always run; the scripted operator when asked.
 
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -23,7 +22,7 @@ use hrc_decision::{Machine, Mode, Stats};
 use hrc_node::{NodeContext, NodeKind, Shutdown};
 use hrc_sim::{Pace, SimRtdeRobot, SimStats};
 use hrc_twin::predictor::Predictor;
-use hrc_twin::{Plant, PlantConfig};
+use hrc_twin::{Plant, PlantConfig, Scene};
 
 pub use crate::harness::CellError;
 use crate::harness::Composition;
@@ -32,11 +31,6 @@ use crate::nodes::{self, NodeReport, OperatorReport, Sim};
 use crate::observer::Watch;
 use crate::operator::{OperatorScript, Transcript};
 use crate::{CheckSettings, DecisionNode};
-
-/// The MuJoCo scene shipped in this source tree.
-pub fn default_scene() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/mjcf/scene.xml")
-}
 
 /// The stateful parts of a cell: the twin's predictor, the plant with the job's bodies
 /// in place, and the decision node with the job.
@@ -55,7 +49,7 @@ pub fn parts(
     scenario: &JobScenario,
     mode: Mode,
     cfg: &CellConfig,
-    scene: &std::path::Path,
+    scene: &Scene,
     mut plant_cfg: PlantConfig,
     twin_threads: usize,
     id_base: i64,
@@ -66,7 +60,7 @@ pub fn parts(
     let predictor = Predictor::new(scene, cfg.clone(), model, twin_threads.max(1), SolverChoice::ActiveSet)
         .map_err(|e| CellError::setup("twin", e))?;
     let job = scenario.job(&predictor).map_err(|e| CellError::setup("job", e))?;
-    let mut plant = Plant::from_scene_file(scene, plant_cfg, HOME_Q_RAD).map_err(|e| CellError::setup("plant", e))?;
+    let mut plant = Plant::from_scene(scene, plant_cfg, HOME_Q_RAD).map_err(|e| CellError::setup("plant", e))?;
     for b in &scenario.bodies {
         plant
             .set_mocap_pose(&b.name, b.position_m, b.quaternion_wxyz)
@@ -121,7 +115,7 @@ pub struct CellOptions {
     /// One-way or bidirectional.
     pub mode: Mode,
     /// The MuJoCo scene (twin, and plant when simulated).
-    pub scene: PathBuf,
+    pub scene: Scene,
     /// The cell configuration.
     pub cfg: CellConfig,
     /// The robot.
@@ -162,7 +156,7 @@ impl CellOptions {
         Ok(CellOptions {
             scenario,
             mode,
-            scene: default_scene(),
+            scene: Scene::Shipped,
             cfg: CellConfig::default_cell().map_err(|e| CellError::setup("configuration", e))?,
             robot: Robot::Sim { plant: PlantConfig::ideal(), pace: Pace::RealTime, rtde: None },
             mocap: Mocap::Sim,

@@ -6,7 +6,7 @@
 //!
 //! The run is a composition of the harness: the controller and the twin on the states'
 //! clock, the voice node's endpoint, and the simulated robot, whose step hook is the
-//! conductor ([`Conductor`]): after each control period it waits for the controller's
+//! conductor (`Conductor`): after each control period it waits for the controller's
 //! status of that step, feeds the decision node (which it owns) with what arrived, waits
 //! for the twin when a check is asked, performs the operator's scheduled actions (an HTTP
 //! request each, answered before the plant steps again) and moves the TurtleBot when the
@@ -24,12 +24,12 @@ use hrc_bus::auth::Signer;
 use hrc_comms::EndpointConfig;
 use hrc_comms::intents::names;
 use hrc_comms::signer::LocalSigner;
-use hrc_config::{CellConfig, Clock, SolverChoice};
+use hrc_config::{CellConfig, Clock, Seeded, SolverChoice};
 use hrc_decision::{Mode, Phase};
 use hrc_msgs::{channels, hrc};
 use hrc_node::{NodeKind, Shutdown};
 use hrc_sim::{Pace, ScenePlan};
-use hrc_twin::{Plant, PlantConfig};
+use hrc_twin::{Plant, PlantConfig, Scene};
 
 use crate::DecisionNode;
 use crate::cell::{Parts, controller, parts};
@@ -62,22 +62,13 @@ pub struct Participant {
     pub plant: PlantConfig,
 }
 
-fn xorshift(state: &mut u64) -> f64 {
-    *state ^= *state << 13;
-    *state ^= *state >> 7;
-    *state ^= *state << 17;
-    (*state >> 11) as f64 / (1u64 << 53) as f64
-}
-
 impl Participant {
     /// The participant of `seed`.
     pub fn from_seed(seed: u64) -> Participant {
-        let mut s = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
-        for _ in 0..4 {
-            xorshift(&mut s);
-        }
-        let mut u = |lo: f64, hi: f64| lo + (hi - lo) * xorshift(&mut s);
-        let mut p = Participant {
+        let mut rng = Seeded::new(seed);
+        let mut u = |lo: f64, hi: f64| rng.range(lo, hi);
+        // Drawn in the order written: reordering the fields changes every seed's participant.
+        Participant {
             seed,
             reaction_s: u(0.6, 1.6),
             patience_s: u(4.0, 10.0),
@@ -92,11 +83,8 @@ impl Participant {
                 seed,
                 period_s: hrc_twin::plant::UR_PERIOD_S,
             },
-            refusals_before_skip: 1,
-        };
-        // Drawn last, so that the draws before it stay those of earlier versions.
-        p.refusals_before_skip = 1 + (u(0.0, 3.0) as u32).min(2);
-        p
+            refusals_before_skip: 1 + (u(0.0, 3.0) as u32).min(2),
+        }
     }
 }
 
@@ -356,7 +344,7 @@ impl Conductor {
         match rx.recv_timeout(Duration::from_secs(10)) {
             Ok(Ok((200, _, _))) => Ok(()),
             Ok(Ok((status, text, _))) => Err(fail(&format!("the endpoint answered {status}: {text}"))),
-            Ok(Err(x)) => Err(fail(&x)),
+            Ok(Err(x)) => Err(fail(&x.to_string())),
             Err(_) => Err(fail("no HTTP answer from the endpoint")),
         }
     }
@@ -369,7 +357,7 @@ pub fn run_once(
     mode: Mode,
     p: &Participant,
     cfg: &CellConfig,
-    scene: &std::path::Path,
+    scene: &Scene,
     timeout_s: f64,
 ) -> Result<RunOutcome, CellError> {
     let Parts { predictor, plant, decision } = parts(scenario, mode, cfg, scene, p.plant.clone(), 1, T0)?;

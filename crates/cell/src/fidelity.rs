@@ -8,16 +8,15 @@
 //! over the bus, as in any other cell. Reported: how often the verdict matched what the
 //! plant did, and the errors of the predicted completion time and minimum clearance.
 
-use std::path::Path;
 use std::sync::{Arc, Mutex, PoisonError};
 
 use hrc_bus::Lcm;
-use hrc_config::{CellConfig, Clock, HOME_Q_RAD, SolverChoice, ur10e_model};
+use hrc_config::{CellConfig, Clock, HOME_Q_RAD, Seeded, SolverChoice, ur10e_model};
 use hrc_msgs::{channels, hrc};
 use hrc_node::Shutdown;
 use hrc_sim::Pace;
 use hrc_twin::predictor::{BodyState, PredictionSpec, Predictor, Snapshot};
-use hrc_twin::{Plant, PlantConfig};
+use hrc_twin::{Plant, PlantConfig, Scene};
 
 use crate::cell::controller;
 use crate::harness::{CellError, Composition};
@@ -51,43 +50,26 @@ pub struct SceneResult {
     pub executed_clearance_m: f64,
 }
 
-/// A reproducible generator of scenes (xorshift64).
-#[derive(Debug, Clone)]
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.next()
-    }
-}
-
 /// Simulated time zero of every execution.
 const T0: i64 = 1_700_000_000_000_000;
 
 /// Runs the study; `progress(done, results)` is called after every scene.
 pub fn run_fidelity(
     cfg: &CellConfig,
-    scene: &Path,
+    scene: &Scene,
     settings: &FidelitySettings,
     mut progress: impl FnMut(usize, &[SceneResult]),
 ) -> Result<Vec<SceneResult>, CellError> {
     let model = ur10e_model().map_err(|e| CellError::setup("robot model", e))?;
     let predictor = Predictor::new(scene, cfg.clone(), model, 1, SolverChoice::ActiveSet)
         .map_err(|e| CellError::setup("twin", e))?;
-    let mut rng = Rng(settings.seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1);
+    let mut rng = Seeded::new(settings.seed);
     let mut results = Vec::with_capacity(settings.scenes);
     for k in 0..settings.scenes {
         // A goal in front of the robot, and a TurtleBot that is parked or near the goal.
         let (r, az, z) = (rng.range(0.5, 0.9), rng.range(2.2, 4.1), rng.range(0.1, 0.4));
         let goal = [r * az.cos(), r * az.sin(), z];
-        let turtlebot = if rng.next() < 0.4 {
+        let turtlebot = if rng.uniform() < 0.4 {
             [-1.05, 0.55, 0.096]
         } else {
             let (d, a) = (rng.range(0.15, 0.45), rng.range(0.0, std::f64::consts::TAU));
@@ -99,7 +81,8 @@ pub fn run_fidelity(
             noise_qd_radps: 1e-3,
             mass_scale: rng.range(0.9, 1.1),
             damping_scale: rng.range(0.7, 1.3),
-            seed: settings.seed.wrapping_add(k as u64),
+            // A stream of its own: not the scenes', nor another scene's or seed's.
+            seed: rng.seed(),
             period_s: cfg.cbf.dt_s,
         };
         let bodies = vec![
@@ -128,8 +111,7 @@ pub fn run_fidelity(
         let p = predictor
             .predict(&Snapshot { q_rad: HOME_Q_RAD, qd_radps: [0.0; 6], bodies: bodies.clone() }, &spec)
             .map_err(|e| CellError::setup(format!("prediction of scene {k}"), e))?;
-        let mut plant =
-            Plant::from_scene_file(scene, plant_cfg, HOME_Q_RAD).map_err(|e| CellError::setup("plant", e))?;
+        let mut plant = Plant::from_scene(scene, plant_cfg, HOME_Q_RAD).map_err(|e| CellError::setup("plant", e))?;
         for b in &bodies {
             plant.set_mocap_pose(&b.name, b.position_m, b.quaternion_wxyz).map_err(|e| CellError::setup("plant", e))?;
         }

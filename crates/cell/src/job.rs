@@ -188,7 +188,7 @@ impl JobScenario {
             });
         }
         let job = hrc_decision::Job { name: self.name.clone(), tasks };
-        job.validate().map_err(|e| err(e.0))?;
+        job.validate().map_err(|e| err(e.to_string()))?;
         Ok(job)
     }
 }

@@ -16,6 +16,57 @@ use hrc_decision::Phase;
 use hrc_msgs::{channels, hrc};
 use serde_json::Value;
 
+/// Why the scripted operator could not talk to the endpoint.
+#[derive(Debug)]
+#[non_exhaustive]
+pub enum OperatorError {
+    /// A request could not be signed.
+    Sign(hrc_comms::signer::SignerError),
+    /// A request got no answer.
+    Http(hrc_comms::client::ClientError),
+    /// The operator could not subscribe to the robot's speech or the decision state.
+    Bus(hrc_bus::BusError),
+    /// The endpoint refused the launch request.
+    LaunchRefused {
+        /// The HTTP status.
+        status: u16,
+        /// The answer's error text.
+        text: String,
+    },
+    /// The endpoint answered a request with a status other than 200.
+    Refused {
+        /// The HTTP status.
+        status: u16,
+        /// The answer's error text.
+        text: String,
+    },
+}
+
+impl std::fmt::Display for OperatorError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            OperatorError::Sign(e) => write!(f, "{e}"),
+            OperatorError::Http(e) => write!(f, "{e}"),
+            OperatorError::Bus(e) => write!(f, "{e}"),
+            OperatorError::LaunchRefused { status, text } => {
+                write!(f, "the endpoint refused the launch request ({status}): {text}")
+            }
+            OperatorError::Refused { status, text } => write!(f, "the endpoint answered {status}: {text}"),
+        }
+    }
+}
+
+impl std::error::Error for OperatorError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            OperatorError::Sign(e) => Some(e),
+            OperatorError::Http(e) => Some(e),
+            OperatorError::Bus(e) => Some(e),
+            OperatorError::LaunchRefused { .. } | OperatorError::Refused { .. } => None,
+        }
+    }
+}
+
 /// Who said something.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Who {
@@ -126,7 +177,7 @@ impl Voice {
 
     /// Sends one request (`None`: LaunchRequest) and returns the status, the spoken
     /// answer and whether the session stays open.
-    pub async fn say(&mut self, intent: Option<(&str, &[(&str, &str)])>) -> Result<(u16, String, bool), String> {
+    pub async fn say(&mut self, intent: Option<(&str, &[(&str, &str)])>) -> Result<(u16, String, bool), OperatorError> {
         self.n += 1;
         let now = hrc_bus::now_utime() / 1_000_000;
         let env = alexa::request_envelope(
@@ -138,11 +189,12 @@ impl Voice {
         );
         let body = env.to_string().into_bytes();
         let headers = match &self.signer {
-            Some(s) => s.headers(&body)?,
+            Some(s) => s.headers(&body).map_err(OperatorError::Sign)?,
             None => Vec::new(),
         };
-        let (status, bytes) =
-            hrc_comms::client::post(self.endpoint, "/", &headers, body, Duration::from_secs(10)).await?;
+        let (status, bytes) = hrc_comms::client::post(self.endpoint, "/", &headers, body, Duration::from_secs(10))
+            .await
+            .map_err(OperatorError::Http)?;
         let v: Value = serde_json::from_slice(&bytes).unwrap_or(Value::Null);
         let text = v.pointer("/response/outputSpeech/text").and_then(Value::as_str).unwrap_or_default().to_owned();
         let open = v.pointer("/response/shouldEndSession").and_then(Value::as_bool) == Some(false);
@@ -245,10 +297,11 @@ pub async fn run_operator(
     script: &OperatorScript,
     transcript: &Transcript,
     stop: &AtomicBool,
-) -> Result<OperatorResult, String> {
+) -> Result<OperatorResult, OperatorError> {
     let started = Instant::now();
-    let utterances = lcm.subscribe::<hrc::RobotUtterance>(channels::ROBOT_UTTERANCE, 256).map_err(|e| e.to_string())?;
-    let states = lcm.subscribe::<hrc::DecisionState>(channels::DECISION_STATE, 256).map_err(|e| e.to_string())?;
+    let utterances =
+        lcm.subscribe::<hrc::RobotUtterance>(channels::ROBOT_UTTERANCE, 256).map_err(OperatorError::Bus)?;
+    let states = lcm.subscribe::<hrc::DecisionState>(channels::DECISION_STATE, 256).map_err(OperatorError::Bus)?;
     let mut result =
         OperatorResult { job_ended: false, accepted: 0, rejected: 0, given_up: 0, http_ms: Vec::new(), elapsed_s: 0.0 };
     let talk = async |voice: &mut Voice, result: &mut OperatorResult, intent: &str, slots: &[(&str, &str)]| {
@@ -257,16 +310,16 @@ pub async fn run_operator(
         let (status, text, _open) = voice.say(Some((intent, slots))).await?;
         result.http_ms.push(t0.elapsed().as_secs_f64() * 1e3);
         if status != 200 {
-            return Err(format!("the endpoint answered {status}: {text}"));
+            return Err(OperatorError::Refused { status, text });
         }
         transcript.push(Who::Robot, &text);
-        Ok::<(), String>(())
+        Ok::<(), OperatorError>(())
     };
     let t0 = Instant::now();
     let (status, text, _) = voice.say(None).await?;
     result.http_ms.push(t0.elapsed().as_secs_f64() * 1e3);
     if status != 200 {
-        return Err(format!("the endpoint refused the launch request ({status}): {text}"));
+        return Err(OperatorError::LaunchRefused { status, text });
     }
     transcript.push(Who::Operator, "open the robot");
     transcript.push(Who::Robot, &text);
@@ -315,4 +368,22 @@ pub async fn run_operator(
     }
     result.elapsed_s = started.elapsed().as_secs_f64();
     Ok(result)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{OperatorError, Voice};
+    use std::error::Error;
+
+    #[test]
+    fn an_endpoint_that_does_not_answer_is_an_http_error_with_its_source() {
+        // A port nobody listens on: bound, then closed.
+        let addr = std::net::TcpListener::bind("127.0.0.1:0").expect("bind").local_addr().expect("addr");
+        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
+        let e = rt.block_on(Voice::new(addr, None).say(None)).expect_err("refused");
+        assert!(matches!(e, OperatorError::Http(_)), "{e:?}");
+        let http = e.source().expect("the client's error is the source");
+        assert!(http.source().is_some_and(|os| os.downcast_ref::<std::io::Error>().is_some()), "{http:?}");
+        assert!(e.to_string().starts_with(&format!("connect {addr}: ")), "{e}");
+    }
 }

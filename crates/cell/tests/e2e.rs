@@ -54,7 +54,7 @@ struct Cell {
 fn signer() -> Arc<LocalSigner> {
     let dir =
         std::env::temp_dir().join(format!("hrc-e2e-signer-{}-{:?}", std::process::id(), std::thread::current().id()));
-    let s = LocalSigner::generate(&dir, "amzn1.ask.skill.e2e").expect("openssl makes the test signer");
+    let s = LocalSigner::generate(&dir, "amzn1.ask.skill.e2e").expect("the test signer");
     let _ = std::fs::remove_dir_all(&dir);
     Arc::new(s)
 }

@@ -7,6 +7,7 @@ use hrc_cell::experiment::{Participant, run_once};
 use hrc_cell::job::JobScenario;
 use hrc_config::CellConfig;
 use hrc_decision::Mode;
+use hrc_twin::Scene;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -20,7 +21,7 @@ fn paper() -> JobScenario {
 #[test]
 fn runs_go_through_the_whole_cell_on_simulated_time_and_a_seed_reproduces_its_run() {
     let cfg = CellConfig::default_cell().expect("config");
-    let scene = root().join("models/mjcf/scene.xml");
+    let scene = Scene::Shipped;
     let p = Participant::from_seed(7);
     let t0 = std::time::Instant::now();
     let bidi = run_once(&paper(), Mode::Bidirectional, &p, &cfg, &scene, 90.0).expect("bidirectional run");

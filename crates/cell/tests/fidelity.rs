@@ -1,15 +1,14 @@
 //! The fidelity study (`hrc fidelity`) through the harness: the twin's verdicts against
 //! the controller executing on a mismatched plant, reproducible by seed.
 
-use std::path::PathBuf;
-
 use hrc_cell::fidelity::{FidelitySettings, run_fidelity, summarize};
 use hrc_config::CellConfig;
+use hrc_twin::Scene;
 
 #[test]
 fn the_twin_agrees_with_the_mismatched_plant_and_a_seed_reproduces_the_study() {
     let cfg = CellConfig::default_cell().expect("config");
-    let scene = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../models/mjcf/scene.xml");
+    let scene = Scene::Shipped;
     let settings = FidelitySettings { scenes: 10, seed: 2026, horizon_s: 5.0 };
     let mut calls = 0;
     let results = run_fidelity(&cfg, &scene, &settings, |done, r| {

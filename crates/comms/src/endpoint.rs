@@ -87,31 +87,77 @@ impl EndpointConfig {
     }
 }
 
+/// Why [`tls_config`] could not make a TLS configuration. The error from below is the
+/// [`source`](std::error::Error::source).
+#[derive(Debug)]
+#[non_exhaustive]
+pub enum TlsConfigError {
+    /// A PEM file could not be read or parsed.
+    Pem {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The reader's error.
+        source: rustls_pki_types::pem::Error,
+    },
+    /// The certificate file holds no certificate.
+    NoCertificate {
+        /// The file.
+        path: std::path::PathBuf,
+    },
+    /// rustls has no protocol version for its provider.
+    Protocol(tokio_rustls::rustls::Error),
+    /// rustls refused the certificate chain with the key.
+    KeyMismatch(tokio_rustls::rustls::Error),
+}
+
+impl std::fmt::Display for TlsConfigError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            TlsConfigError::Pem { path, source } => write!(f, "{}: {source}", path.display()),
+            TlsConfigError::NoCertificate { path } => write!(f, "{}: no certificate", path.display()),
+            TlsConfigError::Protocol(e) => write!(f, "{e}"),
+            TlsConfigError::KeyMismatch(e) => write!(f, "certificate and key do not fit: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for TlsConfigError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            TlsConfigError::Pem { source, .. } => Some(source),
+            TlsConfigError::NoCertificate { .. } => None,
+            TlsConfigError::Protocol(e) | TlsConfigError::KeyMismatch(e) => Some(e),
+        }
+    }
+}
+
 /// The TLS configuration of an HTTPS endpoint from a PEM certificate chain and a PEM
 /// private key (HTTP/1.1 only).
 pub fn tls_config(
     cert_pem: &std::path::Path,
     key_pem: &std::path::Path,
-) -> Result<Arc<tokio_rustls::rustls::ServerConfig>, String> {
+) -> Result<Arc<tokio_rustls::rustls::ServerConfig>, TlsConfigError> {
     use rustls_pki_types::pem::PemObject;
     use rustls_pki_types::{CertificateDer, PrivateKeyDer};
-    let certs: Vec<CertificateDer<'static>> = CertificateDer::pem_file_iter(cert_pem)
-        .and_then(|it| it.collect::<Result<_, _>>())
-        .map_err(|e| format!("{}: {e}", cert_pem.display()))?;
-    if certs.is_empty() {
-        return Err(format!("{}: no certificate", cert_pem.display()));
+    fn pem(path: &std::path::Path) -> impl FnOnce(rustls_pki_types::pem::Error) -> TlsConfigError + '_ {
+        move |source| TlsConfigError::Pem { path: path.to_path_buf(), source }
     }
-    let key = PrivateKeyDer::from_pem_file(key_pem).map_err(|e| format!("{}: {e}", key_pem.display()))?;
+    let certs: Vec<CertificateDer<'static>> =
+        CertificateDer::pem_file_iter(cert_pem).and_then(|it| it.collect::<Result<_, _>>()).map_err(pem(cert_pem))?;
+    if certs.is_empty() {
+        return Err(TlsConfigError::NoCertificate { path: cert_pem.to_path_buf() });
+    }
+    let key = PrivateKeyDer::from_pem_file(key_pem).map_err(pem(key_pem))?;
     // rustls marks its ring provider deprecated (no post-quantum key exchange); the
     // project stays off aws-lc-rs on purpose.
     #[allow(deprecated)]
     let provider = Arc::new(tokio_rustls::rustls::crypto::ring::default_provider());
     let mut cfg = tokio_rustls::rustls::ServerConfig::builder_with_provider(provider)
         .with_safe_default_protocol_versions()
-        .map_err(|e| e.to_string())?
+        .map_err(TlsConfigError::Protocol)?
         .with_no_client_auth()
         .with_single_cert(certs, key)
-        .map_err(|e| format!("certificate and key do not fit: {e}"))?;
+        .map_err(TlsConfigError::KeyMismatch)?;
     cfg.alpn_protocols = vec![b"http/1.1".to_vec()];
     Ok(Arc::new(cfg))
 }

@@ -68,7 +68,14 @@ impl std::fmt::Display for GatewayError {
     }
 }
 
-impl std::error::Error for GatewayError {}
+impl std::error::Error for GatewayError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            GatewayError::Bus(e) => Some(e),
+            GatewayError::Thread(e) => Some(e),
+        }
+    }
+}
 
 impl From<BusError> for GatewayError {
     fn from(e: BusError) -> Self {
@@ -228,5 +235,18 @@ impl Drop for BusGateway {
         if let Some(t) = self.router.take() {
             let _ = t.join();
         }
+    }
+}
+
+#[cfg(test)]
+mod error_tests {
+    use super::GatewayError;
+    use std::error::Error;
+
+    #[test]
+    fn a_gateway_error_keeps_its_cause_as_its_source() {
+        let e = GatewayError::Thread(std::io::Error::other("no threads left"));
+        assert!(e.source().is_some_and(|s| s.downcast_ref::<std::io::Error>().is_some()));
+        assert_eq!(e.to_string(), "cannot start the speech router: no threads left");
     }
 }

@@ -6,7 +6,12 @@
 //! - [`intents`]: the vocabulary shared by the skill, the text channel and the decision
 //!   node (intent names, slots, the mapping to decision commands, the text parser);
 //! - [`gateway`]: [`BusGateway`], operator requests on the bus and their replies;
-//! - [`sinks`]: robot-initiated speech (console, espeak-ng).
+//! - [`sinks`]: robot-initiated speech (console, espeak-ng);
+//! - [`signer`]: [`signer::LocalSigner`], a local stand-in for Alexa's request signing
+//!   (a throw-away root and an `echo-api.amazon.com` leaf), so that scripted runs and
+//!   tests pass every verification rule;
+//! - [`client`]: [`client::post`], a small HTTP/1.1 client for the endpoint's callers
+//!   (the scripted operator, tests).
 
 pub mod alexa;
 pub mod client;
@@ -16,5 +21,5 @@ pub mod intents;
 pub mod signer;
 pub mod sinks;
 
-pub use endpoint::{EndpointConfig, EndpointStats, serve, tls_config};
+pub use endpoint::{EndpointConfig, EndpointStats, TlsConfigError, serve, tls_config};
 pub use gateway::{Ask, BusGateway, GatewayError};

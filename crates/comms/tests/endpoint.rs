@@ -217,63 +217,39 @@ async fn one_connection_at_a_time_and_shutdown_finishes_the_request_in_flight() 
 async fn https_with_a_configured_certificate() {
     let dir = std::env::temp_dir().join(format!("hrc-endpoint-tls-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");
-    let openssl = |args: &[&str]| {
-        let out = std::process::Command::new("openssl")
-            .args(args)
-            .current_dir(&dir)
-            .output()
-            .expect("openssl runs (the CI script installs it)");
-        assert!(out.status.success(), "openssl {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    // A CA and a leaf for localhost and 127.0.0.1 (ECDSA P-256 keys), valid for two days.
+    let write = |name: &str, pem: String| std::fs::write(dir.join(name), pem).expect(name);
+    let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).expect("clock");
+    let valid = |params: &mut rcgen::CertificateParams, cn: &str| {
+        params.distinguished_name = rcgen::DistinguishedName::new();
+        params.distinguished_name.push(rcgen::DnType::CommonName, cn);
+        params.not_before = rcgen::date_time_ymd(1970, 1, 1) + Duration::from_secs(now.as_secs());
+        params.not_after = params.not_before + Duration::from_secs(2 * 86_400);
     };
-    std::fs::write(dir.join("leaf.ext"), "basicConstraints=CA:FALSE\nsubjectAltName=DNS:localhost,IP:127.0.0.1\n")
-        .expect("ext");
-    openssl(&[
-        "req",
-        "-x509",
-        "-newkey",
-        "rsa:2048",
-        "-nodes",
-        "-keyout",
-        "ca.key",
-        "-out",
-        "ca.pem",
-        "-days",
-        "2",
-        "-subj",
-        "/CN=test ca",
-    ]);
-    openssl(&[
-        "req",
-        "-newkey",
-        "rsa:2048",
-        "-nodes",
-        "-keyout",
-        "key.pem",
-        "-out",
-        "leaf.csr",
-        "-subj",
-        "/CN=localhost",
-    ]);
-    openssl(&[
-        "x509",
-        "-req",
-        "-in",
-        "leaf.csr",
-        "-CA",
-        "ca.pem",
-        "-CAkey",
-        "ca.key",
-        "-CAcreateserial",
-        "-out",
-        "cert.pem",
-        "-days",
-        "2",
-        "-extfile",
-        "leaf.ext",
-    ]);
+    let ca_key = rcgen::KeyPair::generate().expect("CA key");
+    let mut ca = rcgen::CertificateParams::default();
+    valid(&mut ca, "test ca");
+    ca.is_ca = rcgen::IsCa::Ca(rcgen::BasicConstraints::Unconstrained);
+    write("ca.pem", ca.self_signed(&ca_key).expect("CA").pem());
+    let key = rcgen::KeyPair::generate().expect("key");
+    let mut leaf = rcgen::CertificateParams::new(["localhost".to_owned(), "127.0.0.1".to_owned()]).expect("SAN");
+    valid(&mut leaf, "localhost");
+    leaf.is_ca = rcgen::IsCa::ExplicitNoCa;
+    write("cert.pem", leaf.signed_by(&key, &rcgen::Issuer::from_params(&ca, &ca_key)).expect("leaf").pem());
+    write("key.pem", key.serialize_pem());
     let mut cfg = insecure();
     cfg.tls = Some(hrc_comms::tls_config(&dir.join("cert.pem"), &dir.join("key.pem")).expect("tls"));
-    assert!(hrc_comms::tls_config(&dir.join("cert.pem"), &dir.join("missing.pem")).is_err());
+    let missing = hrc_comms::tls_config(&dir.join("cert.pem"), &dir.join("missing.pem")).expect_err("no key file");
+    assert!(matches!(&missing, hrc_comms::TlsConfigError::Pem { path, .. } if path.ends_with("missing.pem")));
+    assert!(std::error::Error::source(&missing).is_some(), "{missing:?}");
+    // The CA's certificate with the leaf's key: rustls' refusal is the source.
+    let mismatch = hrc_comms::tls_config(&dir.join("ca.pem"), &dir.join("key.pem")).expect_err("another key");
+    assert!(matches!(mismatch, hrc_comms::TlsConfigError::KeyMismatch(_)), "{mismatch:?}");
+    assert!(
+        std::error::Error::source(&mismatch).is_some_and(|s| s.is::<tokio_rustls::rustls::Error>()),
+        "{mismatch:?}"
+    );
+    assert!(mismatch.to_string().starts_with("certificate and key do not fit: "), "{mismatch}");
     let e = start(cfg).await;
     // A client that trusts exactly this certificate.
     use rustls_pki_types::CertificateDer;

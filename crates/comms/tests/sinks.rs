@@ -129,8 +129,33 @@ fn home_assistant_notify_is_called_as_documented() {
 
     let mut wrong = HomeAssistantSink::with_token(&url, "alexa_media", vec![], "tts", "other".into()).expect("sink");
     let e = wrong.speak(&utterance(2, "hello")).expect_err("401");
-    assert!(e.0.contains("401"), "{e}");
+    assert!(e.to_string().contains("401"), "{e}");
+    assert!(matches!(&e, hrc_comms::sinks::SinkError::Status { status: 401, .. }), "{e:?}");
     assert!(HomeAssistantSink::with_token("https://ha:8123", "x", vec![], "tts", "t".into()).is_err());
     assert!(HomeAssistantSink::with_token(&url, "bad/service", vec![], "tts", "t".into()).is_err());
     drop(rt);
+}
+
+#[test]
+fn a_sink_that_cannot_reach_its_peer_keeps_the_cause_as_its_source() {
+    use hrc_comms::sinks::SinkError;
+    use std::error::Error;
+    // Home Assistant on a port nobody listens on: the client's error, and the OS error below it.
+    let addr = std::net::TcpListener::bind("127.0.0.1:0").expect("bind").local_addr().expect("addr");
+    let mut sink = HomeAssistantSink::with_token(&format!("http://{addr}"), "alexa_media", vec![], "tts", "t".into())
+        .expect("sink");
+    let e = sink.speak(&utterance(3, "hello")).expect_err("refused");
+    assert!(matches!(&e, SinkError::Http(_)), "{e:?}");
+    let client = e.source().expect("the client's error is the source");
+    assert!(client.source().is_some_and(|os| os.downcast_ref::<std::io::Error>().is_some()), "{client:?}");
+    // A WAV directory below a file.
+    let file = std::env::temp_dir().join(format!("hrc-sink-file-{}", std::process::id()));
+    std::fs::write(&file, b"").expect("file");
+    match EspeakSink::new("espeak-ng".into(), Some(file.join("wav"))) {
+        Err(e @ SinkError::WavDir { .. }) => assert!(e.source().is_some(), "{e:?}"),
+        other => panic!("{other:?}"),
+    }
+    let _ = std::fs::remove_file(&file);
+    let e = HomeAssistantSink::with_token("https://ha:8123", "x", vec![], "tts", "t".into()).expect_err("https");
+    assert!(matches!(&e, SinkError::NotHttp { url } if url == "https://ha:8123"), "{e:?}");
 }

@@ -4,6 +4,8 @@
 //!
 //! - [`config`]: [`CellConfig`] (`config/cell.toml`): every safety value required,
 //!   range-checked, the bad field named;
+//! - [`files`]: [`FileKind`], the four kinds of TOML file the project reads, told apart by
+//!   their top-level keys, so that a file given to the wrong command is named for what it is;
 //! - [`robot`]: the shipped UR10e model and its home configuration;
 //! - [`tracker`]: [`BodyTracker`], a tracked rigid body (pose, estimated velocity, age);
 //! - [`obstacles`]: [`fill_obstacles`], the barrier obstacles from the tracked bodies
@@ -14,15 +16,18 @@
 //!   observer of the bus sees it;
 //! - [`timing`]: [`SourceClock`], a sample's time from its own stamp, with the source's
 //!   clock offset estimated and bounded;
+//! - [`seeded`]: [`Seeded`], the seeded generator of every random draw of a run;
 //! - [`Clock`]: where a node takes the time from.
 //!
-//! No I/O beyond parsing text, no clock, no wire types: the nodes convert at their edges.
+//! No I/O beyond parsing text, no clock, no entropy (every random draw is seeded), no wire
+//! types: the nodes convert at their edges.
 
 pub mod clearance;
 pub mod config;
 pub mod files;
 pub mod obstacles;
 pub mod robot;
+pub mod seeded;
 pub mod solver;
 pub mod timing;
 pub mod tracker;
@@ -32,6 +37,7 @@ pub use config::{CellConfig, ConfigError, DEFAULT_CELL_TOML};
 pub use files::FileKind;
 pub use obstacles::{BodyPose, fill_obstacles};
 pub use robot::{HOME_Q_RAD, UR10E_URDF, ur10e_model};
+pub use seeded::Seeded;
 pub use solver::{SolverChoice, cbf_controller, solver_for};
 pub use timing::{ClockOffsetError, SourceClock};
 pub use tracker::{BodySample, BodyTracker};

@@ -20,6 +20,10 @@
 //!
 //! Every operator request gets exactly one reply ([`Utterance::reply_to`]); a request
 //! that starts a check is answered when the check ends.
+//!
+//! Modules: `machine` (the transition function, [`Machine`]) and `words` (what the robot
+//! says, short sentences because they are spoken); the events, actions and settings are
+//! defined here.
 
 mod machine;
 mod words;
@@ -356,22 +360,58 @@ pub struct Settings {
 }
 
 /// A job or settings the machine cannot run.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct SetupError(pub String);
-
-impl std::fmt::Display for SetupError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SetupError {
+    /// A setting that must be a positive number is not.
+    #[error("{setting} must be positive, got {value}")]
+    NotPositive {
+        /// The setting (`tolerance_m`, `speed_step`, a timeout).
+        setting: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// `speed_min` is not in (0, 1].
+    #[error("speed_min must be in (0, 1], got {value}")]
+    SpeedMin {
+        /// Its value.
+        value: f64,
+    },
+    /// A coordinate of the home position is NaN or infinite.
+    #[error("the home position is not finite")]
+    HomeNotFinite {
+        /// The home position, world frame, m.
+        home_world_m: [f64; 3],
+    },
+    /// The job has no tasks.
+    #[error("job {job:?} has no tasks")]
+    NoTasks {
+        /// The job.
+        job: String,
+    },
+    /// A task has no steps.
+    #[error("task {task:?} has no steps")]
+    NoSteps {
+        /// The task.
+        task: String,
+    },
+    /// A step's goal has a NaN or infinite coordinate.
+    #[error("step {step:?} of task {task:?} has a non-finite goal")]
+    GoalNotFinite {
+        /// The task.
+        task: String,
+        /// The step's label.
+        step: String,
+        /// The goal, world frame, m.
+        goal_world_m: [f64; 3],
+    },
 }
-
-impl std::error::Error for SetupError {}
 
 impl Settings {
     /// Checks ranges.
     pub fn validate(&self) -> Result<(), SetupError> {
-        let pos = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(SetupError(format!("{name} must be positive, got {v}"))) }
+        let pos = |setting: &'static str, value: f64| {
+            if value.is_finite() && value > 0.0 { Ok(()) } else { Err(SetupError::NotPositive { setting, value }) }
         };
         pos("tolerance_m", self.tolerance_m)?;
         pos("speed_step", self.speed_step)?;
@@ -379,10 +419,10 @@ impl Settings {
         pos("proposal_timeout_s", self.proposal_timeout_s)?;
         pos("motion_timeout_s", self.motion_timeout_s)?;
         if !(self.speed_min.is_finite() && self.speed_min > 0.0 && self.speed_min <= 1.0) {
-            return Err(SetupError(format!("speed_min must be in (0, 1], got {}", self.speed_min)));
+            return Err(SetupError::SpeedMin { value: self.speed_min });
         }
         if !self.home_world_m.iter().all(|v| v.is_finite()) {
-            return Err(SetupError("the home position is not finite".into()));
+            return Err(SetupError::HomeNotFinite { home_world_m: self.home_world_m });
         }
         Ok(())
     }
@@ -392,15 +432,19 @@ impl Job {
     /// Checks that the job has tasks, every task has steps and every goal is finite.
     pub fn validate(&self) -> Result<(), SetupError> {
         if self.tasks.is_empty() {
-            return Err(SetupError(format!("job {:?} has no tasks", self.name)));
+            return Err(SetupError::NoTasks { job: self.name.clone() });
         }
         for t in &self.tasks {
             if t.steps.is_empty() {
-                return Err(SetupError(format!("task {:?} has no steps", t.name)));
+                return Err(SetupError::NoSteps { task: t.name.clone() });
             }
             for s in &t.steps {
                 if !s.goal_world_m.iter().all(|v| v.is_finite()) {
-                    return Err(SetupError(format!("step {:?} of task {:?} has a non-finite goal", s.label, t.name)));
+                    return Err(SetupError::GoalNotFinite {
+                        task: t.name.clone(),
+                        step: s.label.clone(),
+                        goal_world_m: s.goal_world_m,
+                    });
                 }
             }
         }

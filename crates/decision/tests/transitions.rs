@@ -4,7 +4,7 @@
 
 use hrc_decision::{
     Action, Alternative, Command, ControlFeedback, Event, Fault, Job, JobTask, Limit, Machine, Mode, Phase,
-    PredictionOutcome, Settings, Step, Timer, UtteranceKind,
+    PredictionOutcome, Settings, SetupError, Step, Timer, UtteranceKind,
 };
 use proptest::prelude::*;
 
@@ -697,12 +697,28 @@ fn stalls_during_execution_are_rechecked_and_proposed() {
 fn invalid_setup_is_refused() {
     let mut s = settings(Mode::Bidirectional);
     s.speed_min = 0.0;
-    assert!(Machine::new(s, job(), 0).unwrap_err().0.contains("speed_min"));
+    let e = Machine::new(s, job(), 0).unwrap_err();
+    assert_eq!(e, SetupError::SpeedMin { value: 0.0 });
+    assert!(e.to_string().contains("speed_min"));
+    let mut s = settings(Mode::Bidirectional);
+    s.check_timeout_s = -1.0;
+    assert_eq!(
+        Machine::new(s, job(), 0).unwrap_err(),
+        SetupError::NotPositive { setting: "check_timeout_s", value: -1.0 }
+    );
     let empty = Job { name: "empty".into(), tasks: vec![] };
-    assert!(Machine::new(settings(Mode::OneWay), empty, 0).unwrap_err().0.contains("no tasks"));
+    let e = Machine::new(settings(Mode::OneWay), empty, 0).unwrap_err();
+    assert_eq!(e, SetupError::NoTasks { job: "empty".into() });
+    assert!(e.to_string().contains("no tasks"));
     let mut j = job();
     j.tasks[1].steps[0].goal_world_m[2] = f64::INFINITY;
-    assert!(Machine::new(settings(Mode::OneWay), j, 0).unwrap_err().0.contains("non-finite"));
+    let e = Machine::new(settings(Mode::OneWay), j.clone(), 0).unwrap_err();
+    assert!(e.to_string().contains("non-finite"));
+    assert!(
+        matches!(&e, SetupError::GoalNotFinite { task, step, goal_world_m }
+            if *task == j.tasks[1].name && *step == j.tasks[1].steps[0].label && goal_world_m[2] == f64::INFINITY),
+        "{e:?}"
+    );
 }
 
 proptest! {

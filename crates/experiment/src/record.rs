@@ -43,23 +43,40 @@ impl RunRecord {
 }
 
 /// An error in the experiment's input, naming the problem.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct ExperimentError(pub String);
-
-impl std::fmt::Display for ExperimentError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ExperimentError {
+    /// The penalty coefficient κ is negative, NaN or infinite.
+    #[error("the penalty coefficient κ must be a number ≥ 0, got {kappa}")]
+    Kappa {
+        /// The coefficient given.
+        kappa: f64,
+    },
+    /// A task no run completed, so its mean time `t_m` (and its penalty) is unknown.
+    #[error("task {task} was completed by no run, so its mean time t_m is unknown")]
+    NoCompletedRun {
+        /// The task, counted from 1.
+        task: usize,
+    },
+    /// A mode has fewer than 2 runs for Table I.
+    #[error("the {} group has {runs} run(s); the analysis needs at least 2 per group", mode_name(*.mode))]
+    TooFewRuns {
+        /// The mode.
+        mode: Mode,
+        /// Its runs.
+        runs: usize,
+    },
+    /// The analysis of variance refused the groups.
+    #[error("{0}")]
+    Stats(#[from] hrc_stats::StatsError),
 }
-
-impl std::error::Error for ExperimentError {}
 
 /// Charges `P = κ t_m` for every task a run did not complete, `t_m` being the mean time
 /// of that task over the runs (of either mode) that completed it. Returns the t_m used
 /// per task (`None`: no run completed it, so no penalty can be computed for it).
 pub fn apply_penalties(runs: &mut [RunRecord], kappa: f64) -> Result<Vec<Option<f64>>, ExperimentError> {
     if !(kappa.is_finite() && kappa >= 0.0) {
-        return Err(ExperimentError(format!("the penalty coefficient κ must be a number ≥ 0, got {kappa}")));
+        return Err(ExperimentError::Kappa { kappa });
     }
     let tasks = runs.iter().map(|r| r.task_times_s.len()).max().unwrap_or(0);
     let mut means = Vec::with_capacity(tasks);
@@ -71,9 +88,7 @@ pub fn apply_penalties(runs: &mut [RunRecord], kappa: f64) -> Result<Vec<Option<
         r.penalty_s = 0.0;
         for k in 0..r.tasks as usize {
             if r.task_times_s.get(k).copied().flatten().is_none() {
-                let t_m = means.get(k).copied().flatten().ok_or_else(|| {
-                    ExperimentError(format!("task {} was completed by no run, so its mean time t_m is unknown", k + 1))
-                })?;
+                let t_m = means.get(k).copied().flatten().ok_or(ExperimentError::NoCompletedRun { task: k + 1 })?;
                 r.penalty_s += kappa * t_m;
             }
         }
@@ -110,13 +125,55 @@ pub fn table_one(runs: &[RunRecord], alpha: f64) -> Result<hrc_stats::Anova, Exp
     for mode in [Mode::OneWay, Mode::Bidirectional] {
         let times: Vec<f64> = runs.iter().filter(|r| r.mode == mode).map(RunRecord::job_time_s).collect();
         if times.len() < 2 {
-            return Err(ExperimentError(format!(
-                "the {} group has {} run(s); the analysis needs at least 2 per group",
-                mode_name(mode),
-                times.len()
-            )));
+            return Err(ExperimentError::TooFewRuns { mode, runs: times.len() });
         }
-        groups.push(hrc_stats::GroupSummary::from_samples(mode_name(mode), &times).map_err(|e| ExperimentError(e.0))?);
+        groups.push(hrc_stats::GroupSummary::from_samples(mode_name(mode), &times)?);
     }
-    hrc_stats::anova(&groups, alpha).map_err(|e| ExperimentError(e.0))
+    Ok(hrc_stats::anova(&groups, alpha)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(seed: u64, mode: Mode, t: f64) -> RunRecord {
+        RunRecord {
+            seed,
+            mode,
+            measured_s: t,
+            tasks: 1,
+            tasks_completed: 1,
+            task_times_s: vec![Some(t)],
+            penalty_s: 0.0,
+            relaxations_accepted: 0,
+            min_clearance_m: 0.1,
+            dialog_s: 0.0,
+        }
+    }
+
+    #[test]
+    fn a_refused_analysis_keeps_the_stats_error_as_its_source() {
+        // Equal job times within a group: the F test refuses zero variance.
+        let runs = [
+            run(1, Mode::OneWay, 10.0),
+            run(2, Mode::OneWay, 10.0),
+            run(3, Mode::Bidirectional, 11.0),
+            run(4, Mode::Bidirectional, 12.0),
+        ];
+        let e = table_one(&runs, 0.05).expect_err("zero variance");
+        assert_eq!(e, ExperimentError::Stats(hrc_stats::StatsError::ZeroVariance { group: "one-way".into() }));
+        let source = std::error::Error::source(&e).expect("the stats error is the source");
+        assert!(source.to_string().contains("\"one-way\" has zero variance"), "{source}");
+        assert_eq!(e.to_string(), source.to_string());
+    }
+
+    #[test]
+    fn refusals_carry_their_data() {
+        let mut runs = [run(1, Mode::OneWay, 10.0)];
+        assert!(apply_penalties(&mut runs, f64::NAN).unwrap_err().to_string().contains("κ must be a number ≥ 0"));
+        assert!(matches!(apply_penalties(&mut runs, -1.0), Err(ExperimentError::Kappa { kappa }) if kappa == -1.0));
+        runs[0].tasks = 2;
+        assert_eq!(apply_penalties(&mut runs, 1.0), Err(ExperimentError::NoCompletedRun { task: 2 }));
+        assert_eq!(table_one(&runs, 0.05).unwrap_err(), ExperimentError::TooFewRuns { mode: Mode::OneWay, runs: 1 });
+    }
 }

@@ -32,9 +32,14 @@ fn a_failed_task_is_charged_kappa_times_its_mean_time() {
     assert_eq!(runs[0].penalty_s, 1.5 * 42.0);
     assert_eq!(runs[0].job_time_s(), 80.0 + 63.0);
     assert_eq!(runs[1].penalty_s, 0.0);
-    assert!(apply_penalties(&mut runs, -0.1).expect_err("κ < 0").0.contains("≥ 0"));
+    assert!(apply_penalties(&mut runs, -0.1).expect_err("κ < 0").to_string().contains("≥ 0"));
     let mut never = vec![run(1, Mode::OneWay, 80.0, &[Some(30.0), None])];
-    assert!(apply_penalties(&mut never, 1.5).expect_err("unknown t_m").0.contains("task 2 was completed by no run"));
+    assert!(
+        apply_penalties(&mut never, 1.5)
+            .expect_err("unknown t_m")
+            .to_string()
+            .contains("task 2 was completed by no run")
+    );
 }
 
 #[test]
@@ -58,7 +63,7 @@ fn csv_and_table_one_from_runs() {
     assert_eq!(t.groups[0].name, "one-way");
     assert_eq!((t.groups[0].count, t.groups[1].count), (4, 4));
     assert!((t.groups[0].average() - 114.5).abs() < 1e-12);
-    assert!(table_one(&runs[..3], 0.05).expect_err("too few").0.contains("needs at least 2 per group"));
+    assert!(table_one(&runs[..3], 0.05).expect_err("too few").to_string().contains("needs at least 2 per group"));
 }
 
 fn chart() -> Chart {

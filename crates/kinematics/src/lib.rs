@@ -70,10 +70,17 @@ struct FrameSpec {
 #[derive(Debug)]
 #[non_exhaustive]
 pub enum KinematicsError {
-    /// urdf-rs could not read or parse the file.
+    /// The URDF file could not be read.
+    Read {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
+    /// urdf-rs could not parse the document.
     Urdf {
-        /// What and where.
-        message: String,
+        /// urdf-rs' error.
+        source: urdf_rs::UrdfError,
     },
     /// The tip link is not in the file, or not connected to the root.
     NoChain {
@@ -113,7 +120,8 @@ pub enum KinematicsError {
 impl std::fmt::Display for KinematicsError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Self::Urdf { message } => write!(f, "cannot read the URDF: {message}"),
+            Self::Read { path, source } => write!(f, "cannot read the URDF: {}: {source}", path.display()),
+            Self::Urdf { source } => write!(f, "cannot read the URDF: {source}"),
             Self::NoChain { tip } => write!(f, "no chain of joints from the root link to {tip:?}"),
             Self::WrongDof { found } => write!(f, "the chain has {found} revolute joints, expected {DOF}"),
             Self::UnsupportedJoint { joint, kind } => {
@@ -125,7 +133,15 @@ impl std::fmt::Display for KinematicsError {
     }
 }
 
-impl std::error::Error for KinematicsError {}
+impl std::error::Error for KinematicsError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Read { source, .. } => Some(source),
+            Self::Urdf { source } => Some(source),
+            _ => None,
+        }
+    }
+}
 
 /// The arm: kinematic chain, limits and capsules. Immutable once built.
 #[derive(Debug, Clone)]
@@ -197,13 +213,13 @@ impl RobotModel {
     /// Reads a URDF file; `tip` names the TCP link (the end of the chain).
     pub fn from_urdf_file(path: &Path, tip: &str) -> Result<Self, KinematicsError> {
         let text = std::fs::read_to_string(path)
-            .map_err(|e| KinematicsError::Urdf { message: format!("{}: {e}", path.display()) })?;
+            .map_err(|source| KinematicsError::Read { path: path.to_path_buf(), source })?;
         Self::from_urdf_str(&text, tip)
     }
 
     /// Parses a URDF document; `tip` names the TCP link.
     pub fn from_urdf_str(urdf: &str, tip: &str) -> Result<Self, KinematicsError> {
-        let robot = urdf_rs::read_from_string(urdf).map_err(|e| KinematicsError::Urdf { message: e.to_string() })?;
+        let robot = urdf_rs::read_from_string(urdf).map_err(|source| KinematicsError::Urdf { source })?;
         // Walk from the tip to the root through parent joints.
         let mut chain = Vec::new();
         let mut link = tip.to_owned();
@@ -425,7 +441,13 @@ mod tests {
         let ok = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/urdf/ur10e.urdf"))
             .expect("read");
         assert!(matches!(RobotModel::from_urdf_str(&ok, "nope"), Err(KinematicsError::NoChain { .. })));
-        assert!(matches!(RobotModel::from_urdf_str("<robot", "tcp"), Err(KinematicsError::Urdf { .. })));
+        let e = RobotModel::from_urdf_str("<robot", "tcp").expect_err("not a URDF");
+        assert!(matches!(e, KinematicsError::Urdf { .. }), "{e:?}");
+        assert!(std::error::Error::source(&e).is_some(), "urdf-rs' error is the source: {e:?}");
+        let e = RobotModel::from_urdf_file(Path::new("/nonexistent/robot.urdf"), "tcp").expect_err("no file");
+        assert!(matches!(&e, KinematicsError::Read { path, .. } if path == Path::new("/nonexistent/robot.urdf")));
+        assert!(std::error::Error::source(&e).is_some_and(|s| s.downcast_ref::<std::io::Error>().is_some()), "{e:?}");
+        assert!(e.to_string().starts_with("cannot read the URDF: /nonexistent/robot.urdf: "), "{e}");
         let bad = ok.replacen("velocity=\"2.0944\"", "velocity=\"-1\"", 1);
         assert!(matches!(
             RobotModel::from_urdf_str(&bad, "tcp"),

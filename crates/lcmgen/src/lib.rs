@@ -11,6 +11,9 @@
 //!
 //! Pipeline: [`parse::parse_file`] → [`Schema`] (all structs, resolved) →
 //! [`fingerprint::fingerprints`] → [`emit::emit_rust`].
+//!
+//! The parsed form (structs, members, types, constants) is in [`ast`]; [`Schema::new`]
+//! checks names, references, dimensions and by-value recursion.
 
 pub mod ast;
 pub mod emit;

@@ -383,11 +383,12 @@ pub fn into_array<T, const N: usize>(v: Vec<T>) -> Result<[T; N], DecodeError> {
     v.try_into().map_err(|_| DecodeError::Truncated { offset: 0, needed: N, remaining })
 }
 
-/// A small deterministic generator (xorshift64*) for `fill_random`.
+/// The deterministic generator of `fill_random`: xoshiro256++ (`rand_xoshiro`) and the
+/// nesting depth of the struct being filled.
 #[cfg(feature = "fill")]
 #[derive(Debug, Clone)]
 pub struct FillRng {
-    state: u64,
+    bits: rand_xoshiro::Xoshiro256PlusPlus,
     depth: u32,
 }
 
@@ -395,7 +396,8 @@ pub struct FillRng {
 impl FillRng {
     /// A generator from a seed (any value, zero included).
     pub fn new(seed: u64) -> Self {
-        FillRng { state: seed ^ 0x9e37_79b9_7f4a_7c15, depth: 0 }
+        use rand_xoshiro::rand_core::SeedableRng;
+        FillRng { bits: rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed), depth: 0 }
     }
 
     /// Called when a struct starts being filled (nesting depth + 1).
@@ -410,12 +412,8 @@ impl FillRng {
 
     /// The next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
-        let mut x = self.state;
-        x ^= x >> 12;
-        x ^= x << 25;
-        x ^= x >> 27;
-        self.state = x;
-        x.wrapping_mul(0x2545_f491_4f6c_dd1d)
+        use rand_xoshiro::rand_core::Rng;
+        self.bits.next_u64()
     }
 
     /// Random `i8`.

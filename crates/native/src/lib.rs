@@ -1,9 +1,17 @@
 //! Where the native MuJoCo and LCM installations of this build live.
 //!
 //! The build script (see its header) fetches both from their official PyPI wheels into
-//! `<target>/native/`, unless overridden. This crate only reports the locations; it is
-//! a dependency of every crate that links against one of the libraries, so that the
-//! build script runs first and its search paths reach every final link.
+//! `<target>/native/`, unless overridden. This crate only reports the locations (and
+//! writes a native directory for `hrc setup`); it is a dependency of every crate that
+//! links against one of the libraries, so that the build script runs first and its
+//! search paths reach every final link.
+//!
+//! - [`runtime`]: where an installed `hrc` finds the two libraries when it runs (the
+//!   places looked at, [`runtime::candidates`]; what makes a native directory complete;
+//!   [`runtime::NotFound`], the paragraph it prints), and how `hrc setup` puts them there
+//!   ([`runtime::install`]).
+
+pub mod runtime;
 
 use std::path::{Path, PathBuf};
 
@@ -30,10 +38,15 @@ pub struct LcmInstall {
 impl LcmInstall {
     /// The LCM install this build was made against.
     ///
-    /// When the executable was moved away from the build tree, the `native/` directory
-    /// next to its parent directory is tried first (the layout of `<target>/<profile>/hrc`).
+    /// The native directory in `HRC_NATIVE_DIR` comes first (the launcher sets it for the
+    /// engine; see [`runtime`]). When the executable was moved away from the build tree,
+    /// the `native/` directory next to its parent directory is tried next (the layout of
+    /// `<target>/<profile>/hrc`), then the build's own.
     pub fn locate() -> Result<Self, NativeError> {
         let mut candidates = Vec::new();
+        if let Some(dir) = std::env::var_os(runtime::NATIVE_DIR_ENV) {
+            candidates.push(PathBuf::from(dir));
+        }
         if let Ok(exe) = std::env::current_exe() {
             for up in exe.ancestors().skip(1).take(3) {
                 candidates.push(up.join("native").join("lcm-1.5.3"));
@@ -103,7 +116,7 @@ impl std::fmt::Display for NativeError {
                 for t in tried {
                     write!(f, " {}", t.display())?;
                 }
-                write!(f, "); rebuild with cargo, or set HRC_LCM_PREFIX at build time")
+                write!(f, "); run `hrc setup`, or set HRC_NATIVE_DIR to a directory it filled")
             }
         }
     }

@@ -22,6 +22,21 @@
 //! - [`server::TestServer`] answers CONNECT and REQUEST_MODELDEF and sends frames, unicast or
 //!   multicast, as NatNet 3.x or 4.x: for tests and simulation, not a Motive replacement.
 //!
+//! # Modules
+//!
+//! [`client`] and [`server`] are public; the others are private, their items re-exported here.
+//!
+//! - `message`: the packet header, [`MessageId`], the control messages and the top-level
+//!   [`decode`] and [`encode`].
+//! - `frame`: FRAMEOFDATA: [`FrameOfData`] and its parts, their decoder and encoder.
+//! - `modeldef`: MODELDEF: [`ModelDefinitions`] and the data descriptions, their decoder and
+//!   encoder.
+//! - `version`: [`Version`] and the layout gates that depend on it.
+//! - `wire`: the bounds-checked little-endian reader of a payload and the matching writer.
+//! - `error`: [`DecodeError`], [`EncodeError`], [`ErrorKind`] and [`Section`].
+//! - `net`: the client's multicast receiver, bound with `SO_REUSEADDR` so that several
+//!   NatNet clients on one machine share the data port.
+//!
 //! # Versions
 //!
 //! NatNet 3.0 and 3.1 (Motive 2.x), 4.0 (Motive 3.0), 4.1 (Motive 3.1: an `i32` byte count after

@@ -18,6 +18,14 @@
 //! Readiness is announced, not assumed: a node is [`NodeState::Starting`] until its
 //! loop has subscribed to everything it reads; then it says [`NodeState::Ready`] on the
 //! bus, and whoever composes a cell waits for that ([`wait_ready`]).
+//!
+//! The modules are private; what they define is re-exported here:
+//!
+//! - `health`: [`Health`], [`Identity`], and the handles a loop counts through
+//!   ([`Stream`], [`Counter`]);
+//! - `publisher`: [`StatusPublisher`], its thread ([`spawn_status_thread`]), and
+//!   [`wait_ready`];
+//! - `directory`: [`Directory`], and why no node of a kind runs ([`Absence`]).
 
 mod directory;
 mod health;

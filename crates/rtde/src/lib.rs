@@ -28,6 +28,17 @@
 //! Framing: every package is `u16 size | u8 type | payload`, big-endian, `size` counting
 //! the 3 header bytes. Test vectors are UR's client library's (`tests/vectors.rs`).
 //!
+//! # Modules
+//!
+//! [`codec`], [`vars`], [`client`], [`server`] and [`script`] are public; the rest of the
+//! codec is in private modules, their items re-exported here:
+//!
+//! * `types`: [`DataType`], the RTDE wire types (`DOUBLE`, `VECTOR6D`, …), and [`Value`],
+//!   the typed value of one field.
+//! * `recipe`: [`Recipe`], the ordered, typed field list a data package is encoded by.
+//! * `framer`: [`Framer`], splitting a byte stream into packages ([`Frame`]).
+//! * `error`: [`CodecError`], its [`CodecErrorKind`] and the per-kind [`DecodeCounters`].
+//!
 //! # Deliberately absent
 //!
 //! * No async runtime: `std::net` with blocking I/O, read/write timeouts and threads.

@@ -114,11 +114,11 @@ impl ScriptConfig {
 
     /// Checks every parameter.
     pub fn validate(&self) -> Result<(), ScriptError> {
-        let positive = |v: f64, name: &str| {
-            if v.is_finite() && v > 0.0 {
+        let positive = |value: f64, field: &'static str| {
+            if value.is_finite() && value > 0.0 {
                 Ok(())
             } else {
-                Err(ScriptError::Config(format!("{name} must be a positive number, is {v}")))
+                Err(ScriptError::Config { field, value, expected: "a positive number" })
             }
         };
         positive(self.watchdog_min_hz, "watchdog_min_hz")?;
@@ -126,13 +126,18 @@ impl ScriptConfig {
         positive(self.max_joint_acceleration, "max_joint_acceleration")?;
         positive(self.hold_deceleration, "hold_deceleration")?;
         if !(1..=50).contains(&self.speedj_periods) {
-            return Err(ScriptError::Config(format!("speedj_periods must be in 1..=50, is {}", self.speedj_periods)));
+            return Err(ScriptError::Config {
+                field: "speedj_periods",
+                value: f64::from(self.speedj_periods),
+                expected: "in 1..=50",
+            });
         }
         if self.watchdog_min_hz > 500.0 {
-            return Err(ScriptError::Config(format!(
-                "watchdog_min_hz above the 500 Hz controller rate: {}",
-                self.watchdog_min_hz
-            )));
+            return Err(ScriptError::Config {
+                field: "watchdog_min_hz",
+                value: self.watchdog_min_hz,
+                expected: "at most the 500 Hz controller rate",
+            });
         }
         Ok(())
     }
@@ -143,8 +148,15 @@ impl ScriptConfig {
 #[non_exhaustive]
 pub enum ScriptError {
     /// A [`ScriptConfig`] value is unusable.
-    #[error("invalid script configuration: {0}")]
-    Config(String),
+    #[error("invalid script configuration: {field} must be {expected}, is {value}")]
+    Config {
+        /// The [`ScriptConfig`] field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// What it must be.
+        expected: &'static str,
+    },
     /// Connecting or sending failed.
     #[error("script upload failed: {0}")]
     Io(#[from] io::Error),

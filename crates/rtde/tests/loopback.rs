@@ -60,6 +60,23 @@ fn wait_until(what: &str, mut cond: impl FnMut() -> bool) {
 }
 
 #[test]
+fn a_refused_server_configuration_names_the_field() {
+    use hrc_rtde::server::ServerError;
+    let e = RtdeServer::bind_with("127.0.0.1:0", ServerConfig { sample_rate_hz: 0.0, ..ServerConfig::default() })
+        .unwrap_err();
+    assert!(matches!(e, ServerError::Config { field: "sample_rate_hz", value, .. } if value == 0.0), "{e:?}");
+    assert_eq!(e.to_string(), "invalid server configuration: sample_rate_hz must be positive, is 0");
+    let e = RtdeServer::bind_with("127.0.0.1:0", ServerConfig { queue_capacity: 0, ..ServerConfig::default() })
+        .unwrap_err();
+    assert!(matches!(e, ServerError::Config { field: "queue_capacity", .. }), "{e:?}");
+    // A bind failure keeps the OS error.
+    let taken = server();
+    let e = RtdeServer::bind(taken.local_addr()).unwrap_err();
+    assert!(matches!(e, ServerError::Bind { .. }), "{e:?}");
+    assert!(std::error::Error::source(&e).is_some_and(|s| s.downcast_ref::<std::io::Error>().is_some()));
+}
+
+#[test]
 fn handshake_negotiates_v2_and_reports_the_controller_version() {
     let server = server();
     let mut c = connect(&server);

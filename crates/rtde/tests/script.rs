@@ -91,9 +91,33 @@ fn invalid_configurations_are_refused() {
         ScriptConfig { max_joint_acceleration: -1.0, ..config() },
         ScriptConfig { hold_deceleration: f64::INFINITY, ..config() },
     ] {
-        assert!(matches!(program(&bad), Err(ScriptError::Config(_))), "{bad:?}");
+        assert!(matches!(program(&bad), Err(ScriptError::Config { .. })), "{bad:?}");
         assert!(ScriptEmulator::new(bad, Instant::now()).is_err());
     }
+}
+
+#[test]
+fn a_refused_configuration_names_the_field_and_its_value() {
+    let e = program(&ScriptConfig { speedj_periods: 51, ..config() }).unwrap_err();
+    assert!(
+        matches!(e, ScriptError::Config { field: "speedj_periods", value, expected: "in 1..=50" } if value == 51.0),
+        "{e:?}"
+    );
+    assert_eq!(e.to_string(), "invalid script configuration: speedj_periods must be in 1..=50, is 51");
+    let e = program(&ScriptConfig { watchdog_min_hz: 600.0, ..config() }).unwrap_err();
+    assert!(matches!(e, ScriptError::Config { field: "watchdog_min_hz", value, .. } if value == 600.0), "{e:?}");
+    let e = program(&ScriptConfig { max_joint_speed: -1.0, ..config() }).unwrap_err();
+    assert!(e.to_string().contains("max_joint_speed must be a positive number, is -1"), "{e}");
+}
+
+#[test]
+fn a_failed_upload_keeps_the_os_error_as_its_source() {
+    // A port nobody listens on: bound, then closed.
+    let addr = TcpListener::bind("127.0.0.1:0").expect("bind").local_addr().expect("addr");
+    let e = upload_script(addr, "def p():\nend\n", Duration::from_secs(1)).unwrap_err();
+    assert!(matches!(e, ScriptError::Io(_)), "{e:?}");
+    let source = std::error::Error::source(&e).expect("the OS error is the source");
+    assert!(source.downcast_ref::<std::io::Error>().is_some(), "{source:?}");
 }
 
 #[test]

@@ -31,24 +31,35 @@ pub struct NatNetFace {
 }
 
 /// The face could not start.
-#[derive(Debug)]
-pub struct NatNetFaceError(pub String);
-
-impl std::fmt::Display for NatNetFaceError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum NatNetFaceError {
+    /// The command port is 0 or the last port: the data stream needs the next one.
+    #[error("{bind}: give a port (the data stream goes out from the next one)")]
+    NoDataPort {
+        /// The command address asked for.
+        bind: SocketAddrV4,
+    },
+    /// The NatNet server could not bind its sockets.
+    #[error("NatNet server on {bind}: {source}")]
+    Server {
+        /// The command address asked for.
+        bind: SocketAddrV4,
+        /// The server's error.
+        #[source]
+        source: hrc_natnet::server::ServerError,
+    },
+    /// The server's thread could not be started.
+    #[error("NatNet server thread: {0}")]
+    Thread(#[source] std::io::Error),
 }
-
-impl std::error::Error for NatNetFaceError {}
 
 impl NatNetFace {
     /// Serves NatNet 3.1 with command port `bind` and the data stream from the next port,
     /// describing `bodies` (the scene's mocap bodies, in order).
     pub fn bind(bind: SocketAddrV4, bodies: &[String]) -> Result<NatNetFace, NatNetFaceError> {
-        let data_port = bind.port().checked_add(1).filter(|_| bind.port() != 0).ok_or_else(|| {
-            NatNetFaceError(format!("{bind}: give a port (the data stream goes out from the next one)"))
-        })?;
+        let data_port =
+            bind.port().checked_add(1).filter(|_| bind.port() != 0).ok_or(NatNetFaceError::NoDataPort { bind })?;
         let mut cfg = ServerConfig::new(bind, Version::new(3, 1));
         cfg.app_name = "hrc simulated mocap".to_owned();
         cfg.transport = ServerTransport::UnicastFromDataPort { data_port };
@@ -66,7 +77,7 @@ impl NatNetFace {
                 })
                 .collect(),
         };
-        let mut server = TestServer::bind(cfg).map_err(|e| NatNetFaceError(format!("NatNet server on {bind}: {e}")))?;
+        let mut server = TestServer::bind(cfg).map_err(|source| NatNetFaceError::Server { bind, source })?;
         let command_addr = match server.command_addr() {
             Ok(std::net::SocketAddr::V4(a)) => a,
             _ => bind,
@@ -87,7 +98,7 @@ impl NatNetFace {
                         }
                     }
                 })
-                .map_err(|e| NatNetFaceError(format!("NatNet server thread: {e}")))?
+                .map_err(NatNetFaceError::Thread)?
         };
         Ok(NatNetFace { frames, stop, thread: Some(thread), command_addr, bodies: bodies.len(), frame_number: 0 })
     }
@@ -131,5 +142,25 @@ impl Drop for NatNetFace {
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{NatNetFace, NatNetFaceError};
+    use std::error::Error;
+    use std::net::{Ipv4Addr, SocketAddrV4};
+
+    #[test]
+    fn a_port_taken_is_reported_with_the_servers_error_as_its_source() {
+        let first = NatNetFace::bind(SocketAddrV4::new(Ipv4Addr::LOCALHOST, 0), &[]);
+        // Port 0 cannot be given: the data stream needs the next port.
+        assert!(matches!(first, Err(NatNetFaceError::NoDataPort { .. })), "{first:?}");
+        let taken = std::net::UdpSocket::bind("127.0.0.1:0").expect("bind");
+        let Ok(std::net::SocketAddr::V4(addr)) = taken.local_addr() else { panic!("an IPv4 address") };
+        let e = NatNetFace::bind(addr, &["operator".to_owned()]).expect_err("the command port is taken");
+        assert!(matches!(&e, NatNetFaceError::Server { bind, .. } if *bind == addr), "{e:?}");
+        assert!(e.source().is_some(), "{e:?}");
+        assert!(e.to_string().starts_with(&format!("NatNet server on {addr}: ")), "{e}");
     }
 }

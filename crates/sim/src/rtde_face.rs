@@ -84,16 +84,25 @@ impl std::fmt::Debug for SimRtdeRobot {
 }
 
 /// The simulated controller could not start.
-#[derive(Debug)]
-pub struct SimRobotError(pub String);
-
-impl std::fmt::Display for SimRobotError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SimRobotError {
+    /// The RTDE server could not start.
+    #[error("RTDE server: {0}")]
+    Rtde(#[source] hrc_rtde::server::ServerError),
+    /// The program upload port could not be bound or set up.
+    #[error("script port {addr}: {source}")]
+    ScriptPort {
+        /// The address asked for.
+        addr: String,
+        /// The operating system's error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The bridge's program could not be made.
+    #[error("program: {0}")]
+    Program(#[source] hrc_rtde::script::ScriptError),
 }
-
-impl std::error::Error for SimRobotError {}
 
 /// Largest program accepted on the script port, bytes.
 const MAX_PROGRAM: u64 = 1 << 20;
@@ -107,22 +116,22 @@ impl SimRtdeRobot {
         script_addr: Option<&str>,
         apply_commands: bool,
     ) -> Result<SimRtdeRobot, SimRobotError> {
-        let server = RtdeServer::bind_with(rtde_addr, ServerConfig::default())
-            .map_err(|e| SimRobotError(format!("RTDE server: {e}")))?;
+        let server = RtdeServer::bind_with(rtde_addr, ServerConfig::default()).map_err(SimRobotError::Rtde)?;
         let uploads = Arc::new(Mutex::new(Vec::new()));
         let listener_stop = Arc::new(AtomicBool::new(false));
         let (script_addr, listener) = match script_addr {
             None => (None, None),
             Some(a) => {
-                let l = TcpListener::bind(a).map_err(|e| SimRobotError(format!("script port {a}: {e}")))?;
-                let addr = l.local_addr().map_err(|e| SimRobotError(format!("script port {a}: {e}")))?;
-                l.set_nonblocking(true).map_err(|e| SimRobotError(format!("script port {a}: {e}")))?;
+                let port = |source| SimRobotError::ScriptPort { addr: a.to_owned(), source };
+                let l = TcpListener::bind(a).map_err(port)?;
+                let addr = l.local_addr().map_err(port)?;
+                l.set_nonblocking(true).map_err(port)?;
                 let (uploads, stop) = (uploads.clone(), listener_stop.clone());
                 (Some(addr), Some(std::thread::spawn(move || accept_programs(&l, &uploads, &stop))))
             }
         };
         let config = hrc_bridge::ur::script_config();
-        let program = script::program(&config).map_err(|e| SimRobotError(format!("program: {e}")))?;
+        let program = script::program(&config).map_err(SimRobotError::Program)?;
         let sample = OutputSample {
             robot_mode: codes::ROBOT_MODE_RUNNING,
             safety_mode: codes::SAFETY_MODE_NORMAL,
@@ -326,7 +335,21 @@ pub fn serve_rtde(robot: &mut SimRtdeRobot, plant: &mut hrc_twin::Plant, apply_c
 
 #[cfg(test)]
 mod tests {
-    use super::tcp_twist;
+    use super::{SimRobotError, SimRtdeRobot, tcp_twist};
+    use std::error::Error;
+
+    #[test]
+    fn a_port_taken_is_reported_with_the_os_error_as_its_source() {
+        let taken = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+        let addr = taken.local_addr().expect("addr").to_string();
+        let e = SimRtdeRobot::bind(&addr, None, false).expect_err("the RTDE port is taken");
+        assert!(matches!(e, SimRobotError::Rtde(_)), "{e:?}");
+        assert!(e.source().is_some_and(|s| s.source().is_some()), "the server's error and its OS error: {e:?}");
+        let e = SimRtdeRobot::bind("127.0.0.1:0", Some(&addr), true).expect_err("the script port is taken");
+        assert!(matches!(&e, SimRobotError::ScriptPort { addr: a, .. } if *a == addr), "{e:?}");
+        assert!(e.source().is_some_and(|s| s.downcast_ref::<std::io::Error>().is_some()), "{e:?}");
+        assert!(e.to_string().starts_with(&format!("script port {addr}: ")), "{e}");
+    }
 
     #[test]
     fn the_twist_is_the_angular_velocity_even_across_the_wrap() {

@@ -5,6 +5,10 @@
 //! The F distribution's CDF is the regularised incomplete beta function, computed here
 //! (continued fraction, Lentz's method; log-gamma by Lanczos); the critical value is its
 //! inverse by bisection. Pure: numbers in, numbers out.
+//!
+//! - `special`: those special functions, re-exported here: [`ln_gamma`],
+//!   [`regularized_incomplete_beta`], and the F distribution's [`f_cdf`], [`f_sf`] and
+//!   [`f_quantile`].
 
 mod special;
 
@@ -26,14 +30,11 @@ pub struct GroupSummary {
 impl GroupSummary {
     /// The summary of raw values.
     pub fn from_samples(name: &str, values: &[f64]) -> Result<GroupSummary, StatsError> {
-        if let Some(v) = values.iter().find(|v| !v.is_finite()) {
-            return Err(StatsError(format!("group {name:?}: the value {v} is not a finite number")));
+        if let Some(&value) = values.iter().find(|v| !v.is_finite()) {
+            return Err(StatsError::NonFiniteValue { group: name.to_owned(), value });
         }
         if values.len() < 2 {
-            return Err(StatsError(format!(
-                "group {name:?} has {} value(s); a variance needs at least 2",
-                values.len()
-            )));
+            return Err(StatsError::TooFewValues { group: name.to_owned(), count: values.len() });
         }
         let n = values.len() as f64;
         let sum: f64 = values.iter().sum();
@@ -76,43 +77,92 @@ pub struct Anova {
 }
 
 /// Input the analysis cannot use, with what is wrong.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct StatsError(pub String);
-
-impl std::fmt::Display for StatsError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum StatsError {
+    /// A raw value of a group is NaN or infinite.
+    #[error("group {group:?}: the value {value} is not a finite number")]
+    NonFiniteValue {
+        /// The group.
+        group: String,
+        /// The value.
+        value: f64,
+    },
+    /// A group has fewer than 2 raw values, so no sample variance.
+    #[error("group {group:?} has {count} value(s); a variance needs at least 2")]
+    TooFewValues {
+        /// The group.
+        group: String,
+        /// The values it has.
+        count: usize,
+    },
+    /// Fewer than 2 groups to compare.
+    #[error("an analysis of variance needs at least 2 groups, got {groups}")]
+    TooFewGroups {
+        /// The groups given.
+        groups: usize,
+    },
+    /// The significance level is not in (0, 1).
+    #[error("the significance level must be in (0, 1), got {alpha}")]
+    Alpha {
+        /// The level given.
+        alpha: f64,
+    },
+    /// A group summary counts fewer than 2 runs.
+    #[error("group {group:?} has {count} run(s); each group needs at least 2")]
+    TooFewRuns {
+        /// The group.
+        group: String,
+        /// Its count.
+        count: u64,
+    },
+    /// A group summary's sum is NaN or infinite.
+    #[error("group {group:?}: the sum {sum} is not a finite number")]
+    NonFiniteSum {
+        /// The group.
+        group: String,
+        /// Its sum.
+        sum: f64,
+    },
+    /// A group summary's variance is negative, NaN or infinite.
+    #[error("group {group:?}: the variance {variance} is not a non-negative number")]
+    BadVariance {
+        /// The group.
+        group: String,
+        /// Its variance.
+        variance: f64,
+    },
+    /// A group's values are all equal: the F test assumes spread within every group.
+    #[error(
+        "group {group:?} has zero variance (all its values are equal); the F test assumes spread within every group"
+    )]
+    ZeroVariance {
+        /// The group.
+        group: String,
+    },
 }
-
-impl std::error::Error for StatsError {}
 
 /// Single-factor ANOVA of `groups` at significance `alpha`.
 pub fn anova(groups: &[GroupSummary], alpha: f64) -> Result<Anova, StatsError> {
     if groups.len() < 2 {
-        return Err(StatsError(format!("an analysis of variance needs at least 2 groups, got {}", groups.len())));
+        return Err(StatsError::TooFewGroups { groups: groups.len() });
     }
     if !(alpha.is_finite() && alpha > 0.0 && alpha < 1.0) {
-        return Err(StatsError(format!("the significance level must be in (0, 1), got {alpha}")));
+        return Err(StatsError::Alpha { alpha });
     }
     for g in groups {
+        let group = || g.name.clone();
         if g.count < 2 {
-            return Err(StatsError(format!("group {:?} has {} run(s); each group needs at least 2", g.name, g.count)));
+            return Err(StatsError::TooFewRuns { group: group(), count: g.count });
         }
         if !g.sum.is_finite() {
-            return Err(StatsError(format!("group {:?}: the sum {} is not a finite number", g.name, g.sum)));
+            return Err(StatsError::NonFiniteSum { group: group(), sum: g.sum });
         }
         if !(g.variance.is_finite() && g.variance >= 0.0) {
-            return Err(StatsError(format!(
-                "group {:?}: the variance {} is not a non-negative number",
-                g.name, g.variance
-            )));
+            return Err(StatsError::BadVariance { group: group(), variance: g.variance });
         }
         if g.variance == 0.0 {
-            return Err(StatsError(format!(
-                "group {:?} has zero variance (all its values are equal); the F test assumes spread within every group",
-                g.name
-            )));
+            return Err(StatsError::ZeroVariance { group: group() });
         }
     }
     let n: u64 = groups.iter().map(|g| g.count).sum();

@@ -1,7 +1,9 @@
 //! The paper's Table I from its summary values, known distribution values, bad input,
 //! and an independent implementation (scipy) on random samples.
 
-use hrc_stats::{GroupSummary, anova, f_cdf, f_quantile, ln_gamma, regularized_incomplete_beta};
+use hrc_stats::{GroupSummary, StatsError, anova, f_cdf, f_quantile, ln_gamma, regularized_incomplete_beta};
+use rand::{RngExt, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
 
 fn g(name: &str, count: u64, sum: f64, variance: f64) -> GroupSummary {
     GroupSummary { name: name.into(), count, sum, variance }
@@ -42,28 +44,51 @@ fn known_values_of_the_special_functions() {
 #[test]
 fn bad_input_is_named() {
     let ok = g("a", 12, 100.0, 2.0);
-    let err = |groups: &[GroupSummary]| anova(groups, 0.05).expect_err("refused").0;
+    let err = |groups: &[GroupSummary]| anova(groups, 0.05).expect_err("refused").to_string();
     assert!(err(std::slice::from_ref(&ok)).contains("at least 2 groups"));
     assert!(err(&[ok.clone(), g("b", 1, 10.0, 1.0)]).contains("\"b\" has 1 run"));
     assert!(err(&[ok.clone(), g("flat", 12, 120.0, 0.0)]).contains("\"flat\" has zero variance"));
     assert!(err(&[ok.clone(), g("neg", 12, 120.0, -1.0)]).contains("not a non-negative number"));
     assert!(err(&[ok.clone(), g("nan", 12, f64::NAN, 1.0)]).contains("not a finite number"));
-    assert!(anova(&[ok.clone(), ok.clone()], 1.5).expect_err("alpha").0.contains("significance level"));
-    assert!(GroupSummary::from_samples("x", &[1.0]).expect_err("one").0.contains("at least 2"));
+    assert!(anova(&[ok.clone(), ok.clone()], 1.5).expect_err("alpha").to_string().contains("significance level"));
+    assert!(GroupSummary::from_samples("x", &[1.0]).expect_err("one").to_string().contains("at least 2"));
     assert!(GroupSummary::from_samples("x", &[1.0, f64::INFINITY]).is_err());
+}
+
+#[test]
+fn bad_input_carries_its_data() {
+    let ok = g("a", 12, 100.0, 2.0);
+    assert_eq!(anova(std::slice::from_ref(&ok), 0.05), Err(StatsError::TooFewGroups { groups: 1 }));
+    assert_eq!(anova(&[ok.clone(), ok.clone()], 1.5), Err(StatsError::Alpha { alpha: 1.5 }));
+    assert_eq!(
+        anova(&[ok.clone(), g("b", 1, 10.0, 1.0)], 0.05),
+        Err(StatsError::TooFewRuns { group: "b".into(), count: 1 })
+    );
+    assert_eq!(
+        anova(&[ok.clone(), g("neg", 12, 120.0, -1.0)], 0.05),
+        Err(StatsError::BadVariance { group: "neg".into(), variance: -1.0 })
+    );
+    assert_eq!(
+        anova(&[ok.clone(), g("flat", 12, 120.0, 0.0)], 0.05),
+        Err(StatsError::ZeroVariance { group: "flat".into() })
+    );
+    assert!(matches!(
+        anova(&[ok.clone(), g("inf", 12, f64::INFINITY, 1.0)], 0.05),
+        Err(StatsError::NonFiniteSum { group, .. }) if group == "inf"
+    ));
+    assert_eq!(GroupSummary::from_samples("x", &[1.0]), Err(StatsError::TooFewValues { group: "x".into(), count: 1 }));
+    assert_eq!(
+        GroupSummary::from_samples("x", &[1.0, f64::INFINITY]),
+        Err(StatsError::NonFiniteValue { group: "x".into(), value: f64::INFINITY })
+    );
 }
 
 /// scipy.stats.f_oneway and scipy.stats.f.ppf on the same samples (CI installs scipy).
 #[test]
 fn agrees_with_scipy_on_random_samples() {
     let python = std::env::var("HRC_PYTHON").unwrap_or_else(|_| "python3".into());
-    let mut rng = 0x2545_f491_4f6c_dd1d_u64;
-    let mut next = move || {
-        rng ^= rng << 13;
-        rng ^= rng >> 7;
-        rng ^= rng << 17;
-        (rng >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(0x2545_f491_4f6c_dd1d);
+    let mut next = move || rng.random::<f64>();
     let mut cases = Vec::new();
     for k in 0..40 {
         let groups = 2 + k % 4;

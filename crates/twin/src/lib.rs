@@ -1,7 +1,8 @@
 //! The MuJoCo digital twin. MuJoCo stays inside this crate: no other crate of the
 //! workspace depends on mujoco-rs.
 //!
-//! - [`check_mujoco`], [`Model`]: the linked MuJoCo and MJCF loading;
+//! - [`check_mujoco`], [`Model`], [`Scene`]: the linked MuJoCo, MJCF loading and the
+//!   cell scene built into the binary;
 //! - [`plant`]: the simulated robot (a separate MuJoCo instance with latency, noise and
 //!   model mismatch) that offline runs use instead of the real UR10e;
 //! - [`predictor`]: the prediction module (rollouts of the live CBF-QP, contacts,
@@ -16,7 +17,7 @@ pub mod predictor;
 pub mod scenario;
 pub mod twin_node;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use mujoco_rs::prelude::*;
 
@@ -85,6 +86,56 @@ impl std::error::Error for TwinError {
             TwinError::Bus(e) => Some(e),
             TwinError::Cbf(e) => Some(e),
             _ => None,
+        }
+    }
+}
+
+/// The cell's MJCF files, built into every binary so that an installed `hrc` needs no
+/// source tree: (file name, contents), the first one the scene that includes the others.
+const SHIPPED_SCENE: [(&str, &str); 2] = [
+    ("scene.xml", include_str!("../../../models/mjcf/scene.xml")),
+    ("ur10e.xml", include_str!("../../../models/mjcf/ur10e.xml")),
+];
+
+/// Where the MuJoCo scene of the twin and the simulated robot comes from.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum Scene {
+    /// The paper's cell as shipped (`models/mjcf/scene.xml` and the UR10e it includes),
+    /// built into the binary.
+    #[default]
+    Shipped,
+    /// An MJCF file; relative includes and assets resolve from its directory.
+    File(PathBuf),
+}
+
+impl Scene {
+    /// The file when one is given, else the shipped scene.
+    pub fn file_or_shipped(path: Option<PathBuf>) -> Scene {
+        path.map_or(Scene::Shipped, Scene::File)
+    }
+
+    /// Compiles the scene.
+    pub(crate) fn compile(&self) -> Result<MjModel, TwinError> {
+        check_mujoco()?;
+        let failed = |message: String| TwinError::Model { source_name: self.to_string(), message };
+        match self {
+            Scene::File(path) => MjModel::from_xml(path).map_err(|e| failed(e.to_string())),
+            Scene::Shipped => {
+                let mut vfs = mujoco_rs::wrappers::mj_auxiliary::MjVfs::new();
+                for (name, text) in SHIPPED_SCENE {
+                    vfs.add_from_buffer(name, text.as_bytes()).map_err(|e| failed(e.to_string()))?;
+                }
+                MjModel::from_xml_vfs(SHIPPED_SCENE[0].0, &vfs).map_err(|e| failed(e.to_string()))
+            }
+        }
+    }
+}
+
+impl std::fmt::Display for Scene {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Scene::Shipped => f.write_str("models/mjcf/scene.xml (built in)"),
+            Scene::File(path) => write!(f, "{}", path.display()),
         }
     }
 }

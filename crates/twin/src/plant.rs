@@ -13,12 +13,12 @@
 //! standing offset of about a centimetre). The twin's ideal model needs no such term.
 
 use std::collections::VecDeque;
-use std::path::Path;
 
+use hrc_config::Seeded;
 use mujoco_rs::prelude::*;
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion};
 
-use crate::TwinError;
+use crate::{Scene, TwinError};
 
 /// Joint names of the arm in the MJCF, base to wrist.
 pub const JOINTS: [&str; 6] =
@@ -208,7 +208,8 @@ pub struct Plant {
     /// Physics steps per control period.
     substeps: usize,
     cfg: PlantConfig,
-    rng: u64,
+    /// The sensor noise's generator, seeded from `cfg.seed`.
+    noise: Seeded,
 }
 
 /// The UR10e controller's period (RTDE at 500 Hz), s.
@@ -230,13 +231,10 @@ impl std::fmt::Debug for Plant {
 }
 
 impl Plant {
-    /// Loads the scene (`models/mjcf/scene.xml`), applies the mismatch and puts the arm at
-    /// `q0_rad` at rest.
-    pub fn from_scene_file(path: &Path, cfg: PlantConfig, q0_rad: [f64; 6]) -> Result<Plant, TwinError> {
+    /// Loads the scene, applies the mismatch and puts the arm at `q0_rad` at rest.
+    pub fn from_scene(scene: &Scene, cfg: PlantConfig, q0_rad: [f64; 6]) -> Result<Plant, TwinError> {
         cfg.validate()?;
-        crate::check_mujoco()?;
-        let mut model = MjModel::from_xml(path)
-            .map_err(|e| TwinError::Model { source_name: path.display().to_string(), message: e.to_string() })?;
+        let mut model = scene.compile()?;
         let index = CellIndex::resolve(&mut model)?;
         let tcp_site = model
             .name_to_id(MjtObjBase::mjOBJ_SITE, "tcp")
@@ -265,7 +263,7 @@ impl Plant {
             data.qvel_mut()[index.dof_adr[i]] = 0.0;
         }
         data.forward();
-        let rng = cfg.seed ^ 0x9e37_79b9_7f4a_7c15;
+        let noise = Seeded::new(cfg.seed);
         Ok(Plant {
             data,
             index,
@@ -276,7 +274,7 @@ impl Plant {
             protective_stop_until_s: f64::NEG_INFINITY,
             substeps,
             cfg,
-            rng,
+            noise,
         })
     }
 
@@ -359,18 +357,6 @@ impl Plant {
         self.protective_stop(self.time_s())
     }
 
-    fn gauss(&mut self) -> f64 {
-        // Box–Muller on xorshift64*.
-        let mut u = || {
-            self.rng ^= self.rng >> 12;
-            self.rng ^= self.rng << 25;
-            self.rng ^= self.rng >> 27;
-            ((self.rng.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-        };
-        let (a, b) = (u(), u());
-        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
-    }
-
     /// The true joint positions, rad.
     pub fn true_q(&self) -> [f64; 6] {
         std::array::from_fn(|i| self.data.qpos()[self.index.qpos_adr[i]])
@@ -392,10 +378,10 @@ impl Plant {
         let mut qd = self.true_qd();
         for i in 0..6 {
             if self.cfg.noise_q_rad > 0.0 {
-                q[i] += self.cfg.noise_q_rad * self.gauss();
+                q[i] += self.cfg.noise_q_rad * self.noise.gauss();
             }
             if self.cfg.noise_qd_radps > 0.0 {
-                qd[i] += self.cfg.noise_qd_radps * self.gauss();
+                qd[i] += self.cfg.noise_qd_radps * self.noise.gauss();
             }
         }
         let p = self.tcp_world();

@@ -21,7 +21,6 @@
 //! snapshot is copied, so the same snapshot gives the same answer, bit for bit, with any
 //! number of threads.
 
-use std::path::Path;
 use std::time::Instant;
 
 use mujoco_rs::prelude::*;
@@ -31,8 +30,8 @@ use hrc_cbf::{CbfController, Obstacle, QpSolver, Relaxation, RowKind, TaskSpec};
 use hrc_config::{BodyPose, CellConfig, SolverChoice, cbf_controller, fill_obstacles, solver_for};
 use hrc_kinematics::RobotModel;
 
-use crate::TwinError;
 use crate::plant::CellIndex;
+use crate::{Scene, TwinError};
 
 /// A tracked body at the snapshot's time.
 #[derive(Debug, Clone, PartialEq)]
@@ -228,18 +227,16 @@ impl std::fmt::Debug for Predictor {
 }
 
 impl Predictor {
-    /// A predictor for the scene in `scene` (MJCF) with the controller's configuration and
-    /// robot model. `threads` ≥ 1 workers run candidates in parallel.
+    /// A predictor for `scene` with the controller's configuration and robot model.
+    /// `threads` ≥ 1 workers run candidates in parallel.
     pub fn new(
-        scene: &Path,
+        scene: &Scene,
         cfg: CellConfig,
         robot: RobotModel,
         threads: usize,
         solver: SolverChoice,
     ) -> Result<Self, TwinError> {
-        crate::check_mujoco()?;
-        let mut model = MjModel::from_xml(scene)
-            .map_err(|e| TwinError::Model { source_name: scene.display().to_string(), message: e.to_string() })?;
+        let mut model = scene.compile()?;
         let index = CellIndex::resolve(&mut model)?;
         let substeps = crate::substeps(cfg.cbf.dt_s, model.ffi().opt.timestep)?;
         let ngeom = model.ffi().ngeom as usize;

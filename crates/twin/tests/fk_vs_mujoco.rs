@@ -4,6 +4,7 @@
 
 use std::path::Path;
 
+use hrc_config::Seeded;
 use hrc_kinematics::{KinematicsData, RobotModel};
 use mujoco_rs::prelude::*;
 use nalgebra::{Point3, Vector3, Vector6};
@@ -31,16 +32,10 @@ fn urdf_and_mjcf_forward_kinematics_agree() {
         .map(|c| mj.name_to_id(MjtObjBase::mjOBJ_GEOM, &c.name).expect("a geom per URDF capsule"))
         .collect();
 
-    let mut seed = 0x1234_5678_9abc_def1u64;
-    let mut rand = move || {
-        seed ^= seed << 13;
-        seed ^= seed >> 7;
-        seed ^= seed << 17;
-        (seed >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rng = Seeded::new(0x1234_5678_9abc_def1);
     let mut worst = 0.0f64;
     for _ in 0..10_000 {
-        let q = Vector6::from_fn(|i, _| model.q_min_rad[i] + (model.q_max_rad[i] - model.q_min_rad[i]) * rand());
+        let q = Vector6::from_fn(|i, _| rng.range(model.q_min_rad[i], model.q_max_rad[i]));
         data.qpos_mut()[..6].copy_from_slice(q.as_slice());
         data.kinematics();
         model.forward(&q, &mut kin);

@@ -2,15 +2,12 @@
 //! commanded velocity is tracked without a standing error (the robot's own joint
 //! controller has integral action), while a plain proportional servo would drift.
 
-use std::path::Path;
-
 use hrc_config::HOME_Q_RAD;
-use hrc_twin::{Plant, PlantConfig};
+use hrc_twin::{Plant, PlantConfig, Scene};
 
 fn plant(mass_scale: f64) -> Plant {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let cfg = PlantConfig { mass_scale, ..PlantConfig::ideal() };
-    Plant::from_scene_file(&root.join("models/mjcf/scene.xml"), cfg, HOME_Q_RAD).expect("plant")
+    Plant::from_scene(&Scene::Shipped, cfg, HOME_Q_RAD).expect("plant")
 }
 
 /// Steps `plant` for `seconds` with `qd` re-commanded every step; returns the largest
@@ -69,7 +66,6 @@ fn the_ideal_arm_needs_no_correction() {
 /// kill -9 ones among them.
 #[test]
 fn an_arm_stopped_from_speed_reports_the_velocity_its_position_has_and_comes_to_rest() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let cases: [([f64; 6], [f64; 6]); 6] = [
         ([0.023, -1.877, 1.921, -1.553, -1.548, 0.0], [-0.006, 0.10, 0.38, 0.018, -0.33, 0.0]),
         ([0.004, -1.896, 1.903, -1.567, -1.566, 0.0], [0.33, 0.32, 0.33, 0.32, 0.16, 0.0]),
@@ -79,8 +75,7 @@ fn an_arm_stopped_from_speed_reports_the_velocity_its_position_has_and_comes_to_
         ([0.5, -1.2, 1.4, -2.0, -1.0, 0.7], [0.0, 0.0, 0.0, 0.8, -0.8, 1.0]),
     ];
     for (q0, qd) in cases {
-        let mut p =
-            Plant::from_scene_file(&root.join("models/mjcf/scene.xml"), PlantConfig::ideal(), q0).expect("plant");
+        let mut p = Plant::from_scene(&Scene::Shipped, PlantConfig::ideal(), q0).expect("plant");
         for _ in 0..100 {
             p.command(qd, 0.01);
             p.step();

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use hrc_config::SolverChoice;
 use hrc_config::{CellConfig, HOME_Q_RAD, ur10e_model};
+use hrc_twin::Scene;
 use hrc_twin::predictor::{PredictError, Predictor, Reason};
 use hrc_twin::scenario::Scenario;
 
@@ -22,7 +23,7 @@ fn predictor(sc: &Scenario, threads: usize) -> Predictor {
     let mut cfg = CellConfig::default_cell().expect("valid");
     sc.apply_overrides(&mut cfg);
     Predictor::new(
-        &root().join("models/mjcf/scene.xml"),
+        &Scene::File(root().join("models/mjcf/scene.xml")),
         cfg,
         ur10e_model().expect("urdf"),
         threads,

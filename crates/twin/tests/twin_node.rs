@@ -1,7 +1,6 @@
 //! The twin node over a real LCM bus: in sync → a verdict; stale → refused with the
 //! reason; a bad task → refused, never predicted.
 
-use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -10,6 +9,7 @@ use hrc_bus::{Lcm, now_utime};
 use hrc_config::{CellConfig, Clock, HOME_Q_RAD, SolverChoice, ur10e_model};
 use hrc_control::position_task;
 use hrc_msgs::{channels, hrc};
+use hrc_twin::Scene;
 use hrc_twin::predictor::Predictor;
 use hrc_twin::twin_node::{TwinSync, run_twin};
 
@@ -30,9 +30,8 @@ fn request(id: i64, goal: [f64; 3]) -> hrc::PredictionRequest {
 
 #[test]
 fn the_twin_answers_requests_on_the_bus() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let predictor = Predictor::new(
-        &root.join("models/mjcf/scene.xml"),
+        &Scene::Shipped,
         CellConfig::default_cell().expect("cfg"),
         ur10e_model().expect("urdf"),
         2,

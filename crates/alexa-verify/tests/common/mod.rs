@@ -1,12 +1,12 @@
-//! Test material made at test time with the `openssl` command-line tool: a test PKI
-//! (root, intermediate, leaves and their variants, TLS server certificates), request
-//! bodies signed by `openssl dgst`, and a fetcher that serves the chain files.
+//! Test material made at test time: a test PKI of RSA-2048 keys (the `rsa` crate) and
+//! certificates (rcgen) — root, intermediate, leaves and their variants, TLS server
+//! certificates — request bodies signed as Alexa signs them (ring), and a fetcher that
+//! serves the chain files.
 
 #![allow(dead_code, reason = "each test binary uses a different part of this module")]
 #![allow(clippy::unwrap_used, reason = "test support: a failure here is a test failure")]
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, OnceLock};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
@@ -17,6 +17,13 @@ use hrc_alexa_verify::{
     load_trust_roots_file,
 };
 use http::{HeaderMap, HeaderValue};
+use rcgen::{
+    BasicConstraints, CertificateParams, DistinguishedName, DnType, ExtendedKeyUsagePurpose, IsCa, Issuer, KeyPair,
+    KeyUsagePurpose, SerialNumber,
+};
+use rsa::pkcs8::EncodePrivateKey as _;
+use rustls_pki_types::pem::PemObject as _;
+use rustls_pki_types::{PrivateKeyDer, PrivatePkcs8KeyDer};
 use serde_json::{Value, json};
 
 /// The verifier's clock in these tests: 2026-12-14T06:07:05Z.
@@ -67,128 +74,164 @@ impl Pki {
     }
 }
 
-const CA_CONFIG: &str = "\
-[ca]
-default_ca = test_ca
+/// A validity period, NotBefore and NotAfter, in seconds since the Unix epoch.
+type Dates = (u64, u64);
 
-[test_ca]
-dir = .
-database = index.txt
-new_certs_dir = newcerts
-serial = serial
-default_md = sha256
-policy = policy_any
-unique_subject = no
-copy_extensions = none
-email_in_dn = no
-default_days = 365
+/// 2000-01-01T00:00:00Z to 2049-12-31T23:59:59Z.
+const ROOT_DATES: Dates = (946_684_800, 2_524_607_999);
+/// 2001-01-01T00:00:00Z to 2048-12-31T00:00:00Z.
+const INTER_DATES: Dates = (978_307_200, 2_492_985_600);
+/// The leaf: 2020-01-01T00:00:00Z to 2030-01-01T00:00:00Z.
+const LEAF_DATES: Dates = (1_577_836_800, 1_893_456_000);
+/// A moment after the leaf's NotAfter, while the CAs are still valid.
+pub const AFTER_LEAF_MS: i64 = 1_893_628_800_000; // 2030-01-03T00:00:00Z
+/// 2010-01-01T00:00:00Z to 2015-01-01T00:00:00Z: over before [`NOW_MS`].
+const EXPIRED_DATES: Dates = (1_262_304_000, 1_420_070_400);
+/// 2040-01-01T00:00:00Z to 2045-01-01T00:00:00Z: not begun at [`NOW_MS`].
+const NOT_YET_DATES: Dates = (2_208_988_800, 2_366_841_600);
 
-[policy_any]
-commonName = supplied
-
-[req]
-distinguished_name = req_dn
-
-[req_dn]
-
-[ext_root]
-basicConstraints = critical,CA:TRUE
-keyUsage = critical,keyCertSign,cRLSign
-subjectKeyIdentifier = hash
-
-[ext_inter]
-basicConstraints = critical,CA:TRUE,pathlen:0
-keyUsage = critical,keyCertSign,cRLSign
-subjectKeyIdentifier = hash
-authorityKeyIdentifier = keyid:always
-
-[ext_leaf]
-basicConstraints = critical,CA:FALSE
-keyUsage = critical,digitalSignature,keyEncipherment
-extendedKeyUsage = serverAuth,clientAuth
-subjectAltName = DNS:echo-api.amazon.com
-subjectKeyIdentifier = hash
-authorityKeyIdentifier = keyid
-
-[ext_wrong_san]
-basicConstraints = critical,CA:FALSE
-keyUsage = critical,digitalSignature,keyEncipherment
-extendedKeyUsage = serverAuth,clientAuth
-subjectAltName = DNS:echo-api.example.com
-authorityKeyIdentifier = keyid
-
-[ext_wildcard]
-basicConstraints = critical,CA:FALSE
-keyUsage = critical,digitalSignature,keyEncipherment
-extendedKeyUsage = serverAuth,clientAuth
-subjectAltName = DNS:*.amazon.com
-authorityKeyIdentifier = keyid
-
-[ext_client_only]
-basicConstraints = critical,CA:FALSE
-keyUsage = critical,digitalSignature
-extendedKeyUsage = clientAuth
-subjectAltName = DNS:echo-api.amazon.com
-authorityKeyIdentifier = keyid
-
-[ext_server]
-basicConstraints = critical,CA:FALSE
-keyUsage = critical,digitalSignature,keyEncipherment
-extendedKeyUsage = serverAuth
-subjectAltName = DNS:s3.amazonaws.com
-authorityKeyIdentifier = keyid
-";
-
-fn openssl(dir: &Path, args: &[&str]) {
-    let output = Command::new("openssl").args(args).current_dir(dir).stdin(Stdio::null()).output();
-    let output = match output {
-        Ok(output) => output,
-        Err(e) => panic!(
-            "these tests need the `openssl` command-line tool to build their certificates, \
-             and running it failed ({e}); install it (Debian: apt-get install openssl)"
-        ),
-    };
-    assert!(
-        output.status.success(),
-        "openssl {} failed: {}\n{}",
-        args.join(" "),
-        output.status,
-        String::from_utf8_lossy(&output.stderr)
-    );
+/// The extension sets of the test PKI's certificates. Each leaf variant differs from
+/// [`Profile::Leaf`] in exactly the one point its name says.
+#[derive(Clone, Copy, Debug)]
+enum Profile {
+    /// basicConstraints critical CA:TRUE, keyUsage critical keyCertSign and cRLSign, a
+    /// subject key identifier.
+    Root,
+    /// As [`Profile::Root`] with pathlen:0 and an authority key identifier.
+    Inter,
+    /// basicConstraints critical CA:FALSE, keyUsage critical digitalSignature and
+    /// keyEncipherment, extendedKeyUsage serverAuth and clientAuth, SAN
+    /// DNS:echo-api.amazon.com, key identifiers.
+    Leaf,
+    /// SAN DNS:echo-api.example.com.
+    WrongSan,
+    /// SAN DNS:*.amazon.com.
+    Wildcard,
+    /// keyUsage digitalSignature only, extendedKeyUsage clientAuth only: no serverAuth.
+    ClientOnly,
+    /// The TLS server of the HTTPS fetcher tests: extendedKeyUsage serverAuth, SAN
+    /// DNS:s3.amazonaws.com.
+    Server,
 }
 
-fn key(dir: &Path, name: &str) {
-    openssl(dir, &["genpkey", "-algorithm", "RSA", "-pkeyopt", "rsa_keygen_bits:2048", "-out", name]);
-}
-
-/// Issues `out` for `key` with subject `cn`, signed by `issuer` (`None`: self-signed),
-/// valid from `start` to `end` (`YYMMDDHHMMSSZ`), with extension section `ext`.
-fn issue(dir: &Path, out: &str, key: &str, cn: &str, issuer: Option<(&str, &str)>, dates: (&str, &str), ext: &str) {
-    let csr = format!("{out}.csr");
-    let subject = format!("/CN={cn}");
-    openssl(dir, &["req", "-new", "-config", "ca.cnf", "-key", key, "-subj", &subject, "-out", &csr]);
-    let mut args = vec![
-        "ca",
-        "-batch",
-        "-config",
-        "ca.cnf",
-        "-notext",
-        "-in",
-        &csr,
-        "-out",
-        out,
-        "-startdate",
-        dates.0,
-        "-enddate",
-        dates.1,
-        "-extensions",
-        ext,
-    ];
-    match issuer {
-        Some((cert, issuer_key)) => args.extend(["-cert", cert, "-keyfile", issuer_key]),
-        None => args.extend(["-selfsign", "-keyfile", key]),
+impl Profile {
+    fn params(self, cn: &str, (not_before, not_after): Dates) -> CertificateParams {
+        use ExtendedKeyUsagePurpose::{ClientAuth, ServerAuth};
+        use KeyUsagePurpose::{CrlSign, DigitalSignature, KeyCertSign, KeyEncipherment};
+        let san = match self {
+            Self::Root | Self::Inter => None,
+            Self::Leaf | Self::ClientOnly => Some("echo-api.amazon.com"),
+            Self::WrongSan => Some("echo-api.example.com"),
+            Self::Wildcard => Some("*.amazon.com"),
+            Self::Server => Some("s3.amazonaws.com"),
+        };
+        let mut params = CertificateParams::new(san.map(str::to_owned).into_iter().collect::<Vec<_>>()).unwrap();
+        params.distinguished_name = DistinguishedName::new();
+        params.distinguished_name.push(DnType::CommonName, cn);
+        let epoch = rcgen::date_time_ymd(1970, 1, 1);
+        params.not_before = epoch + Duration::from_secs(not_before);
+        params.not_after = epoch + Duration::from_secs(not_after);
+        // Every certificate but a self-signed root names its issuer's key.
+        params.use_authority_key_identifier_extension = !matches!(self, Self::Root);
+        match self {
+            Self::Root | Self::Inter => {
+                let path_len = if matches!(self, Self::Root) {
+                    BasicConstraints::Unconstrained
+                } else {
+                    BasicConstraints::Constrained(0)
+                };
+                params.is_ca = IsCa::Ca(path_len);
+                params.key_usages = vec![KeyCertSign, CrlSign];
+            }
+            Self::Leaf | Self::WrongSan | Self::Wildcard => {
+                params.is_ca = IsCa::ExplicitNoCa;
+                params.key_usages = vec![DigitalSignature, KeyEncipherment];
+                params.extended_key_usages = vec![ServerAuth, ClientAuth];
+            }
+            Self::ClientOnly => {
+                params.is_ca = IsCa::ExplicitNoCa;
+                params.key_usages = vec![DigitalSignature];
+                params.extended_key_usages = vec![ClientAuth];
+            }
+            Self::Server => {
+                params.is_ca = IsCa::ExplicitNoCa;
+                params.key_usages = vec![DigitalSignature, KeyEncipherment];
+                params.extended_key_usages = vec![ServerAuth];
+            }
+        }
+        params
     }
-    openssl(dir, &args);
+}
+
+/// ring's system random source, as the RNG that the `rsa` crate's key generation takes.
+struct SystemRng(ring::rand::SystemRandom);
+
+impl rsa::rand_core::TryRng for SystemRng {
+    type Error = std::convert::Infallible;
+
+    fn try_next_u32(&mut self) -> Result<u32, Self::Error> {
+        let mut bytes = [0; 4];
+        self.try_fill_bytes(&mut bytes)?;
+        Ok(u32::from_le_bytes(bytes))
+    }
+
+    fn try_next_u64(&mut self) -> Result<u64, Self::Error> {
+        let mut bytes = [0; 8];
+        self.try_fill_bytes(&mut bytes)?;
+        Ok(u64::from_le_bytes(bytes))
+    }
+
+    fn try_fill_bytes(&mut self, dst: &mut [u8]) -> Result<(), Self::Error> {
+        ring::rand::SecureRandom::fill(&self.0, dst).expect("the system's random source");
+        Ok(())
+    }
+}
+
+impl rsa::rand_core::TryCryptoRng for SystemRng {}
+
+/// A fresh RSA-2048 key (exponent 65537), written to `<dir>/<name>` as PKCS#8 PEM.
+fn key(dir: &Path, name: &str) -> KeyPair {
+    let key = rsa::PrivateKey::new(&mut SystemRng(ring::rand::SystemRandom::new()), 2048).unwrap();
+    let pkcs8 = key.to_pkcs8_der().unwrap();
+    let pair =
+        KeyPair::from_pkcs8_der_and_sign_algo(&PrivatePkcs8KeyDer::from(pkcs8.as_bytes()), &rcgen::PKCS_RSA_SHA256)
+            .unwrap();
+    std::fs::write(dir.join(name), pair.serialize_pem()).unwrap();
+    pair
+}
+
+/// Issues the certificates of the test PKI into one directory, numbering their serials
+/// from 0x1000 as a CA's serial file would (certificates with the same key and issuer,
+/// such as the leaf variants, still have distinct serials).
+struct Ca<'a> {
+    dir: &'a Path,
+    next_serial: u64,
+}
+
+impl Ca<'_> {
+    /// Issues `out` (PEM) for `key` with subject `CN=cn`, signed by `issuer` (its
+    /// parameters and key; `None`: self-signed), valid for `dates`, with the extensions
+    /// of `profile`. Returns the parameters, for issuing under this certificate.
+    fn issue(
+        &mut self,
+        out: &str,
+        key: &KeyPair,
+        cn: &str,
+        issuer: Option<(&CertificateParams, &KeyPair)>,
+        dates: Dates,
+        profile: Profile,
+    ) -> CertificateParams {
+        let mut params = profile.params(cn, dates);
+        params.serial_number = Some(SerialNumber::from(self.next_serial));
+        self.next_serial += 1;
+        let cert = match issuer {
+            Some((ca, ca_key)) => params.signed_by(key, &Issuer::from_params(ca, ca_key)),
+            None => params.self_signed(key),
+        }
+        .unwrap();
+        std::fs::write(self.dir.join(out), cert.pem()).unwrap();
+        params
+    }
 }
 
 fn concat(dir: &Path, out: &str, parts: &[&str]) {
@@ -198,15 +241,6 @@ fn concat(dir: &Path, out: &str, parts: &[&str]) {
     }
     std::fs::write(dir.join(out), bytes).unwrap();
 }
-
-const ROOT_DATES: (&str, &str) = ("000101000000Z", "491231235959Z");
-const INTER_DATES: (&str, &str) = ("010101000000Z", "481231000000Z");
-/// The leaf: 2020-01-01 to 2030-01-01.
-const LEAF_DATES: (&str, &str) = ("200101000000Z", "300101000000Z");
-/// A moment after the leaf's NotAfter, while the CAs are still valid.
-pub const AFTER_LEAF_MS: i64 = 1_893_628_800_000; // 2030-01-03T00:00:00Z
-const EXPIRED_DATES: (&str, &str) = ("100101000000Z", "150101000000Z");
-const NOT_YET_DATES: (&str, &str) = ("400101000000Z", "450101000000Z");
 
 /// Removes PKI directories that earlier runs left in the temporary directory (only those
 /// older than an hour, so a run going on beside this one keeps its own).
@@ -231,33 +265,34 @@ fn build_pki() -> Pki {
         SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_nanos()
     );
     let dir = std::env::temp_dir().join(unique);
-    std::fs::create_dir_all(dir.join("newcerts")).unwrap();
-    std::fs::write(dir.join("ca.cnf"), CA_CONFIG).unwrap();
-    std::fs::write(dir.join("index.txt"), "").unwrap();
-    std::fs::write(dir.join("serial"), "1000\n").unwrap();
+    std::fs::create_dir_all(&dir).unwrap();
     let d = dir.as_path();
 
-    for name in ["root.key", "inter.key", "leaf.key", "other.key", "server.key", "rogue-root.key"] {
-        key(d, name);
-    }
-    issue(d, "root.pem", "root.key", "Test Root CA", None, ROOT_DATES, "ext_root");
-    issue(d, "rogue-root.pem", "rogue-root.key", "Rogue Root CA", None, ROOT_DATES, "ext_root");
-    let root = Some(("root.pem", "root.key"));
-    let inter = Some(("inter.pem", "inter.key"));
-    let rogue = Some(("rogue-root.pem", "rogue-root.key"));
-    issue(d, "inter.pem", "inter.key", "Test Intermediate CA", root, INTER_DATES, "ext_inter");
+    let [root_key, inter_key, leaf_key, _other_key, server_key, rogue_key] =
+        ["root.key", "inter.key", "leaf.key", "other.key", "server.key", "rogue-root.key"].map(|name| key(d, name));
+    let mut ca = Ca { dir: d, next_serial: 0x1000 };
+    let root_params = ca.issue("root.pem", &root_key, "Test Root CA", None, ROOT_DATES, Profile::Root);
+    let rogue_params = ca.issue("rogue-root.pem", &rogue_key, "Rogue Root CA", None, ROOT_DATES, Profile::Root);
+    let root = Some((&root_params, &root_key));
+    let rogue = Some((&rogue_params, &rogue_key));
+    let inter_params = ca.issue("inter.pem", &inter_key, "Test Intermediate CA", root, INTER_DATES, Profile::Inter);
+    let inter = Some((&inter_params, &inter_key));
     // The same intermediate (same name and key) with dates long past.
-    issue(d, "inter-expired.pem", "inter.key", "Test Intermediate CA", root, EXPIRED_DATES, "ext_inter");
+    ca.issue("inter-expired.pem", &inter_key, "Test Intermediate CA", root, EXPIRED_DATES, Profile::Inter);
 
-    issue(d, "leaf.pem", "leaf.key", "echo-api.amazon.com", inter, LEAF_DATES, "ext_leaf");
-    issue(d, "leaf-expired.pem", "leaf.key", "echo-api.amazon.com", inter, EXPIRED_DATES, "ext_leaf");
-    issue(d, "leaf-not-yet.pem", "leaf.key", "echo-api.amazon.com", inter, NOT_YET_DATES, "ext_leaf");
-    issue(d, "leaf-wrong-san.pem", "leaf.key", "echo-api.amazon.com", inter, LEAF_DATES, "ext_wrong_san");
-    issue(d, "leaf-wildcard.pem", "leaf.key", "echo-api.amazon.com", inter, LEAF_DATES, "ext_wildcard");
-    issue(d, "leaf-client-only.pem", "leaf.key", "echo-api.amazon.com", inter, LEAF_DATES, "ext_client_only");
-    issue(d, "leaf-rogue.pem", "leaf.key", "echo-api.amazon.com", rogue, LEAF_DATES, "ext_leaf");
-    issue(d, "server.pem", "server.key", "s3.amazonaws.com", inter, INTER_DATES, "ext_server");
-    issue(d, "server-rogue.pem", "server.key", "s3.amazonaws.com", rogue, INTER_DATES, "ext_server");
+    for (out, issuer, dates, profile) in [
+        ("leaf.pem", inter, LEAF_DATES, Profile::Leaf),
+        ("leaf-expired.pem", inter, EXPIRED_DATES, Profile::Leaf),
+        ("leaf-not-yet.pem", inter, NOT_YET_DATES, Profile::Leaf),
+        ("leaf-wrong-san.pem", inter, LEAF_DATES, Profile::WrongSan),
+        ("leaf-wildcard.pem", inter, LEAF_DATES, Profile::Wildcard),
+        ("leaf-client-only.pem", inter, LEAF_DATES, Profile::ClientOnly),
+        ("leaf-rogue.pem", rogue, LEAF_DATES, Profile::Leaf),
+    ] {
+        ca.issue(out, &leaf_key, "echo-api.amazon.com", issuer, dates, profile);
+    }
+    ca.issue("server.pem", &server_key, "s3.amazonaws.com", inter, INTER_DATES, Profile::Server);
+    ca.issue("server-rogue.pem", &server_key, "s3.amazonaws.com", rogue, INTER_DATES, Profile::Server);
 
     // The chain files, as the fetcher serves them under /echo.api/.
     concat(d, "valid.pem", &["leaf.pem", "inter.pem"]);
@@ -285,26 +320,15 @@ pub fn pki() -> &'static Pki {
     PKI.get_or_init(build_pki)
 }
 
-/// `openssl dgst -sha256 -sign <key>` over `body`, base64-encoded.
+/// The RSA PKCS#1 v1.5 SHA-256 signature over `body` by the key in file `key` of the
+/// test PKI, base64-encoded: what Alexa puts in `Signature-256`.
 pub fn sign_with(key: &str, body: &[u8]) -> String {
-    let pki = pki();
-    let mut child = Command::new("openssl")
-        .args(["dgst", "-sha256", "-sign", key])
-        .current_dir(&pki.dir)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("the `openssl` command-line tool is needed to sign test requests");
-    {
-        use std::io::Write as _;
-        let mut stdin = child.stdin.take().unwrap();
-        stdin.write_all(body).unwrap();
-    }
-    let output = child.wait_with_output().unwrap();
-    assert!(output.status.success(), "openssl dgst failed: {}", String::from_utf8_lossy(&output.stderr));
-    assert_eq!(output.stdout.len(), 256, "an RSA-2048 signature");
-    base64::engine::general_purpose::STANDARD.encode(output.stdout)
+    let der = PrivateKeyDer::from_pem_file(pki().path(key)).unwrap();
+    let pair = ring::signature::RsaKeyPair::from_pkcs8(der.secret_der()).unwrap();
+    let mut signature = vec![0; pair.public().modulus_len()];
+    pair.sign(&ring::signature::RSA_PKCS1_SHA256, &ring::rand::SystemRandom::new(), body, &mut signature).unwrap();
+    assert_eq!(signature.len(), 256, "an RSA-2048 signature");
+    base64::engine::general_purpose::STANDARD.encode(signature)
 }
 
 /// Signed by the test leaf's key.

@@ -22,6 +22,10 @@
 //! controller answers `IN_USE` when a fieldbus (EtherNet/IP, PROFINET, MODBUS) holds a
 //! register; list such names in `reserved_inputs` to emulate one. `S` is accepted once an
 //! output or input recipe exists; input data packages are applied only while started.
+//!
+//! The private `sample` module holds what the robot publishes and reads back
+//! ([`OutputSample`], [`InputRegisters`], [`WriteStamp`]) and how output fields are taken
+//! from them.
 
 mod sample;
 
@@ -104,8 +108,15 @@ pub enum ServerError {
         source: io::Error,
     },
     /// A configuration value is unusable.
-    #[error("invalid server configuration: {0}")]
-    Config(String),
+    #[error("invalid server configuration: {field} must be {expected}, is {value}")]
+    Config {
+        /// The [`ServerConfig`] field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// What it must be.
+        expected: &'static str,
+    },
 }
 
 /// Which setup a [`SetupRecord`] logs.
@@ -210,17 +221,17 @@ impl RtdeServer {
 
     /// Listens on `addr` with `config`.
     pub fn bind_with(addr: impl ToSocketAddrs, config: ServerConfig) -> Result<RtdeServer, ServerError> {
-        if !(config.sample_rate_hz.is_finite() && config.sample_rate_hz > 0.0) {
-            return Err(ServerError::Config(format!("sample_rate_hz must be positive, is {}", config.sample_rate_hz)));
-        }
-        if !(config.max_frequency_hz.is_finite() && config.max_frequency_hz > 0.0) {
-            return Err(ServerError::Config(format!(
-                "max_frequency_hz must be positive, is {}",
-                config.max_frequency_hz
-            )));
-        }
+        let positive = |field: &'static str, value: f64| {
+            if value.is_finite() && value > 0.0 {
+                Ok(())
+            } else {
+                Err(ServerError::Config { field, value, expected: "positive" })
+            }
+        };
+        positive("sample_rate_hz", config.sample_rate_hz)?;
+        positive("max_frequency_hz", config.max_frequency_hz)?;
         if config.queue_capacity == 0 {
-            return Err(ServerError::Config("queue_capacity must be at least 1".to_owned()));
+            return Err(ServerError::Config { field: "queue_capacity", value: 0.0, expected: "at least 1" });
         }
         let addrs: Vec<SocketAddr> =
             addr.to_socket_addrs().map_err(|source| ServerError::Bind { addr: "?".to_owned(), source })?.collect();
