@@ -254,18 +254,20 @@ impl Registry {
     }
 
     /// Closes the longest idle connection (of `peer` only, if given); false if every
-    /// one has a request in flight.
+    /// one has a request in flight. Activity is kept to the millisecond, so a burst of
+    /// connections shares one time: among those the oldest (the lowest id, ids being
+    /// given in accept order) goes, never one picked by the map's order.
     fn close_longest_idle(&self, peer: Option<IpAddr>) -> bool {
         let conns = self.lock();
         let idle = conns
-            .values()
-            .filter(|c| {
+            .iter()
+            .filter(|(_, c)| {
                 peer.is_none_or(|p| c.peer == p)
                     && c.busy.load(Ordering::Acquire) == 0
                     && !c.closing.load(Ordering::Acquire)
             })
-            .min_by_key(|c| c.last_active_ms.load(Ordering::Acquire));
-        match idle {
+            .min_by_key(|(id, c)| (c.last_active_ms.load(Ordering::Acquire), **id));
+        match idle.map(|(_, c)| c) {
             Some(c) => {
                 c.closing.store(true, Ordering::Release);
                 c.close.notify_one();
