@@ -154,23 +154,6 @@ fn version() -> &'static str {
     Box::leak(text.into_boxed_str())
 }
 
-/// The error and its causes in one line, each text once: the libraries' errors name
-/// their cause in their own message and also return it as `source()`, so a cause whose
-/// text the line already ends with is not repeated.
-fn error_text(e: &anyhow::Error) -> String {
-    let mut line = String::new();
-    for cause in e.chain() {
-        let text = cause.to_string();
-        if line.is_empty() {
-            line = text;
-        } else if !line.ends_with(&text) {
-            line.push_str(": ");
-            line.push_str(&text);
-        }
-    }
-    line
-}
-
 fn main() {
     let matches = Cli::command().version(version()).get_matches();
     let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
@@ -206,7 +189,9 @@ fn main() {
         Command::Setup(args) => shellinfo::setup(&args),
     };
     if let Err(e) = result {
-        eprintln!("error: {}", error_text(&e));
+        // The libraries name a cause in their own message and also return it as `source()`;
+        // the chain is printed with each text once.
+        eprintln!("error: {}", hrc_cell::harness::error_chain(e.as_ref()));
         std::process::exit(1);
     }
 }
