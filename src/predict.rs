@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use hrc_cell::nodes::{NodeReport, Twin};
 use hrc_config::{Clock, HOME_Q_RAD, ur10e_model};
 use hrc_twin::Scene;
-use hrc_twin::predictor::{Prediction, Predictor, Reason};
+use hrc_twin::predictor::{PhaseWork, Prediction, Predictor, Reason, Work};
 use hrc_twin::scenario::Scenario;
 use serde_json::json;
 
@@ -65,6 +65,22 @@ pub fn to_json(p: &Prediction, relaxable: usize) -> serde_json::Value {
         })).collect::<Vec<_>>(),
         "candidates_tried": p.candidates_tried,
         "wall_time_ms": p.wall_time_ms,
+        "work": work_json(&p.work),
+    })
+}
+
+/// The phase breakdown: each phase's rollouts, control periods and busy time.
+fn work_json(w: &Work) -> serde_json::Value {
+    let phase = |p: &PhaseWork| json!({"rollouts": p.rollouts, "periods": p.periods, "physics_steps": p.physics_steps, "busy_ms": p.busy_ms});
+    json!({
+        "nominal": phase(&w.nominal),
+        "relaxed_search": phase(&w.relaxed_search),
+        "verification": phase(&w.verification),
+        "cancelled": phase(&w.cancelled),
+        "periods": w.periods(),
+        "physics_steps": w.physics_steps(),
+        "physics_steps_per_period": w.physics_steps_per_period,
+        "threads": w.threads,
     })
 }
 
@@ -97,6 +113,14 @@ pub fn run(args: &PredictArgs) -> anyhow::Result<()> {
         println!("options    none of {} verified", p.candidates_tried);
     }
     println!("time       {:.1} ms ({} threads)", p.wall_time_ms, args.threads);
+    for (name, phase) in ["nominal", "relaxed search", "verification", "cancelled"].iter().zip(p.work.phases()) {
+        if phase.rollouts > 0 {
+            println!(
+                "  {name:<15} {:>6.1} ms busy, {} rollouts, {} periods, {} MuJoCo steps",
+                phase.busy_ms, phase.rollouts, phase.periods, phase.physics_steps
+            );
+        }
+    }
     Ok(())
 }
 

@@ -72,6 +72,11 @@ fn setup_installs_the_carried_libraries_and_the_engine_runs_on_them_from_anywher
     assert!(out.status.success(), "{}", text(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
     assert_eq!(v["feasible"], true, "{v}");
+    // The phase breakdown: the nominal rollout's periods, two physics steps each.
+    let periods = v["work"]["nominal"]["periods"].as_u64().expect("periods");
+    assert!(periods > 100, "{v}");
+    assert_eq!(v["work"]["verification"]["rollouts"], 0, "{v}");
+    assert_eq!(v["work"]["nominal"]["physics_steps"].as_u64(), Some(2 * periods), "{v}");
 
     // The LCM tools come from the same directory: the engine saw HRC_NATIVE_DIR.
     let jar = cwd.join("types.jar");

@@ -48,6 +48,8 @@ fn all_types() -> BTreeMap<&'static str, Codec> {
         hrc::ControlStatus,
         hrc::PredictionRequest,
         hrc::Alternative,
+        hrc::PredictionPhase,
+        hrc::PredictionWork,
         hrc::PredictionResult,
         hrc::Slot,
         hrc::OperatorRequest,

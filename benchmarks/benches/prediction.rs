@@ -1,84 +1,149 @@
-//! "Prediction horizons on 2 cores": the twin's verdict for horizons of 1, 2, 5 and 10 s,
-//! and the full answer with verified alternatives, with 1 and 2 worker threads and both
-//! QP solvers, contacts on (the scene's full MuJoCo collision detection).
+//! "Prediction on 2 cores": the twin's answer on the paper's blocked place, and tables of
+//! how its cost grows with the horizon, the number of tracked objects, the number of
+//! alternatives asked for and the worker threads. Contacts on (the scene's full MuJoCo
+//! collision detection), the live controller's own QP.
 //!
-//! Two workloads: a blocked place (the paper's scenario: the nominal rollout runs until
-//! it stalls, alternatives are searched and verified) and the same scene with the
-//! TurtleBot parked (the rollout runs until the goal is reached or the horizon ends).
-//! Run: `cargo bench -p hrc-benchmarks --bench prediction` (prints a table).
+//! Workloads: the blocked place (the paper's scenario: the nominal rollout runs until it
+//! stalls, alternatives are searched and verified) and the same scene with the TurtleBot
+//! parked (the rollout runs until the goal is reached or the horizon ends). Every row
+//! prints the median and the largest wall time of its runs and the control periods the
+//! answer simulated (`hrc_twin::predictor::Work`); criterion then measures the four
+//! headline workloads.
+//!
+//! Run: `cargo bench -p hrc-benchmarks --bench prediction`.
 
-use std::path::Path;
 use std::time::Instant;
 
-use hrc_config::SolverChoice;
-use hrc_config::{CellConfig, HOME_Q_RAD, ur10e_model};
+use criterion::Criterion;
+use hrc_benchmarks::crowd::crowd;
+use hrc_config::{CellConfig, HOME_Q_RAD, SolverChoice, ur10e_model};
 use hrc_twin::Scene;
-use hrc_twin::predictor::Predictor;
+use hrc_twin::predictor::{MAX_ALTERNATIVES, MAX_HORIZON_S, Prediction, PredictionSpec, Predictor, Snapshot};
 use hrc_twin::scenario::Scenario;
 
-fn median_ms(mut f: impl FnMut() -> f64, runs: usize) -> (f64, f64) {
-    let mut v: Vec<f64> = (0..runs).map(|_| f()).collect();
-    v.sort_by(f64::total_cmp);
-    (v[runs / 2], v[runs - 1])
+/// Median and largest wall time (ms) of `runs` answers, and the last answer.
+fn measure(predictor: &Predictor, snap: &Snapshot, spec: &PredictionSpec, runs: usize) -> (f64, f64, Prediction) {
+    let mut times = Vec::with_capacity(runs);
+    let mut last = None;
+    for _ in 0..runs {
+        let t = Instant::now();
+        let p = predictor.predict(snap, spec).expect("prediction");
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+        last = Some(p);
+    }
+    times.sort_by(f64::total_cmp);
+    (times[runs / 2], times[runs - 1], last.expect("at least one run"))
+}
+
+fn row(label: &str, threads: usize, (median, max, p): &(f64, f64, Prediction)) {
+    println!("{label:<44} {threads:>7} {median:>9.1} {max:>9.1} {:>8} {:>5}", p.work.periods(), p.alternatives.len());
+}
+
+fn header(title: &str) {
+    println!("\n{title}");
+    println!("{:<44} {:>7} {:>9} {:>9} {:>8} {:>5}", "workload", "threads", "median", "max", "periods", "alts");
+}
+
+fn predictor(scene: &Scene, cfg: CellConfig, threads: usize, solver: SolverChoice) -> Predictor {
+    Predictor::new(scene, cfg, ur10e_model().expect("urdf"), threads, solver).expect("predictor")
+}
+
+fn load(name: &str) -> Scenario {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(name);
+    let text = std::fs::read_to_string(path).expect("scenario");
+    Scenario::from_toml(&text, name).expect("valid scenario")
+}
+
+fn verdict_only(spec: &PredictionSpec) -> PredictionSpec {
+    PredictionSpec { allow_relaxation: false, ..spec.clone() }
 }
 
 fn main() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let scene = Scene::Shipped;
-    let load = |name: &str| {
-        let text = std::fs::read_to_string(root.join("scenarios").join(name)).expect("scenario");
-        Scenario::from_toml(&text, name).expect("valid scenario")
-    };
     let blocked = load("paper_turtlebot_blocks_place.toml");
     let free = load("free_path.toml");
+    let cfg = || CellConfig::default_cell().expect("cfg");
     let runs = 7;
-    println!("prediction wall time, median (max) of {runs} runs, ms");
-    println!("{:<34} {:>9} {:>8} {:>16} {:>16}", "workload", "solver", "threads", "median", "max");
-    for (solver, sname) in [(SolverChoice::ActiveSet, "active-set"), (SolverChoice::Clarabel, "clarabel")] {
-        for threads in [1usize, 2] {
-            let predictor = Predictor::new(
-                &scene,
-                CellConfig::default_cell().expect("cfg"),
-                ur10e_model().expect("urdf"),
+    println!("prediction wall time (ms), median and max of {runs} runs; periods simulated by the last answer");
+
+    header("the paper's blocked place (T = 5 s), active-set solver");
+    for threads in [1, 2] {
+        let p = predictor(&scene, cfg(), threads, SolverChoice::ActiveSet);
+        let (snap_b, spec_b) = blocked.to_request(&p, HOME_Q_RAD).expect("request");
+        let (snap_f, spec_f) = free.to_request(&p, HOME_Q_RAD).expect("request");
+        row("verdict, nominal blocked", threads, &measure(&p, &snap_b, &verdict_only(&spec_b), runs));
+        row("verdict, free path", threads, &measure(&p, &snap_f, &verdict_only(&spec_f), runs));
+        row("answer: verdict + verified alternatives", threads, &measure(&p, &snap_b, &spec_b, runs));
+        row("answer, free path (search allowed)", threads, &measure(&p, &snap_f, &spec_f, runs));
+    }
+
+    header("growth with the horizon");
+    for threads in [1, 2] {
+        let p = predictor(&scene, cfg(), threads, SolverChoice::ActiveSet);
+        let (snap_b, spec_b) = blocked.to_request(&p, HOME_Q_RAD).expect("request");
+        let (snap_f, spec_f) = free.to_request(&p, HOME_Q_RAD).expect("request");
+        for horizon_s in [1.0, 2.0, 5.0, 10.0, 20.0, MAX_HORIZON_S] {
+            let at = |s: &PredictionSpec| PredictionSpec { horizon_s, ..s.clone() };
+            row(
+                &format!("verdict, free path, T = {horizon_s} s"),
                 threads,
-                solver,
-            )
-            .expect("predictor");
-            for horizon in [1.0, 2.0, 5.0, 10.0] {
-                for (label, sc) in [("verdict, free path", &free), ("verdict, blocked", &blocked)] {
-                    let (snap, mut spec) = sc.to_request(&predictor, HOME_Q_RAD).expect("request");
-                    spec.horizon_s = horizon;
-                    spec.allow_relaxation = false;
-                    let (med, max) = median_ms(
-                        || {
-                            let t = Instant::now();
-                            let p = predictor.predict(&snap, &spec).expect("prediction");
-                            std::hint::black_box(p.feasible);
-                            t.elapsed().as_secs_f64() * 1e3
-                        },
-                        if solver == SolverChoice::Clarabel { 3 } else { runs },
-                    );
-                    println!(
-                        "{:<34} {sname:>9} {threads:>8} {med:>16.1} {max:>16.1}",
-                        format!("{label}, T = {horizon} s")
-                    );
-                }
-            }
-            let (snap, spec) = blocked.to_request(&predictor, HOME_Q_RAD).expect("request");
-            let mut alternatives = 0;
-            let (med, max) = median_ms(
-                || {
-                    let t = Instant::now();
-                    let p = predictor.predict(&snap, &spec).expect("prediction");
-                    alternatives = p.alternatives.len();
-                    t.elapsed().as_secs_f64() * 1e3
-                },
-                if solver == SolverChoice::Clarabel { 3 } else { runs },
+                &measure(&p, &snap_f, &verdict_only(&at(&spec_f)), 5),
             );
-            println!(
-                "{:<34} {sname:>9} {threads:>8} {med:>16.1} {max:>16.1}",
-                format!("answer + {alternatives} verified alts, T = 5 s")
+            row(
+                &format!("verdict, blocked, T = {horizon_s} s"),
+                threads,
+                &measure(&p, &snap_b, &verdict_only(&at(&spec_b)), 5),
             );
+            row(&format!("answer, blocked, T = {horizon_s} s"), threads, &measure(&p, &snap_b, &at(&spec_b), 5));
         }
     }
+
+    header("growth with the tracked objects (mixed shapes, every third moving)");
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("prediction-crowd");
+    for objects in [1, 4, 16] {
+        let c = crowd(objects, &dir).expect("crowded cell");
+        for threads in [1, 2] {
+            let p = predictor(&c.scene, c.config.clone(), threads, SolverChoice::ActiveSet);
+            let (mut snap, spec) = blocked.to_request(&p, HOME_Q_RAD).expect("request");
+            snap.bodies.clone_from(&c.bodies);
+            let spec =
+                PredictionSpec { clearance_m: c.config.obstacles.iter().map(|o| o.clearance_m).collect(), ..spec };
+            row(&format!("verdict, blocked, {objects} objects"), threads, &measure(&p, &snap, &verdict_only(&spec), 5));
+            row(&format!("answer, blocked, {objects} objects"), threads, &measure(&p, &snap, &spec, 5));
+        }
+    }
+
+    header("growth with the alternatives asked for (at most the candidates the search derives)");
+    for threads in [1, 2] {
+        let p = predictor(&scene, cfg(), threads, SolverChoice::ActiveSet);
+        let (snap, spec) = blocked.to_request(&p, HOME_Q_RAD).expect("request");
+        for max_alternatives in [1, 4, MAX_ALTERNATIVES] {
+            let spec = PredictionSpec { max_alternatives, ..spec.clone() };
+            row(&format!("answer, blocked, {max_alternatives} asked"), threads, &measure(&p, &snap, &spec, 5));
+        }
+    }
+
+    header("the other solver (Clarabel, interior point), blocked place");
+    for threads in [1, 2] {
+        let p = predictor(&scene, cfg(), threads, SolverChoice::Clarabel);
+        let (snap, spec) = blocked.to_request(&p, HOME_Q_RAD).expect("request");
+        row("verdict, nominal blocked", threads, &measure(&p, &snap, &verdict_only(&spec), 3));
+        row("answer: verdict + verified alternatives", threads, &measure(&p, &snap, &spec, 3));
+    }
+
+    let mut c = Criterion::default().sample_size(10).configure_from_args();
+    let mut group = c.benchmark_group("prediction");
+    for threads in [1, 2] {
+        let p = predictor(&scene, cfg(), threads, SolverChoice::ActiveSet);
+        let (snap, spec) = blocked.to_request(&p, HOME_Q_RAD).expect("request");
+        let verdict = verdict_only(&spec);
+        group.bench_function(format!("verdict_blocked/{threads}_threads"), |b| {
+            b.iter(|| std::hint::black_box(p.predict(&snap, &verdict).expect("prediction").feasible))
+        });
+        group.bench_function(format!("answer_blocked/{threads}_threads"), |b| {
+            b.iter(|| std::hint::black_box(p.predict(&snap, &spec).expect("prediction").alternatives.len()))
+        });
+    }
+    group.finish();
+    c.final_summary();
 }

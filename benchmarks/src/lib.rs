@@ -142,3 +142,82 @@ pub mod scenario {
         hrc_control::position_task(1, GOAL, 0.01, 1.0)
     }
 }
+
+/// A crowded cell for the prediction benchmark's growth table: the paper's scene with
+/// the TurtleBot next to `place_2` and more tracked objects of mixed shapes (spheres,
+/// boxes, cylinders; every third one moving away at 5 cm/s) on an arc behind the robot,
+/// where their rows are assembled and solved every period without blocking the task.
+pub mod crowd {
+    use std::path::Path;
+
+    use hrc_config::{CellConfig, DEFAULT_CELL_TOML};
+    use hrc_twin::Scene;
+    use hrc_twin::predictor::BodyState;
+
+    /// The cell's configuration, scene and the snapshot's bodies.
+    pub struct Crowd {
+        /// The shipped configuration with the extra objects.
+        pub config: CellConfig,
+        /// The shipped scene with a mocap body for each extra object.
+        pub scene: Scene,
+        /// Every tracked body at the snapshot: operator, TurtleBot, the extra objects.
+        pub bodies: Vec<BodyState>,
+    }
+
+    /// A cell with `objects` tracked objects (≥ 1: the TurtleBot first), its scene
+    /// written into `dir`.
+    pub fn crowd(objects: usize, dir: &Path) -> std::io::Result<Crowd> {
+        let mut toml = DEFAULT_CELL_TOML.to_owned();
+        let mut mocap = String::new();
+        let mut bodies = vec![
+            body("turtlebot", [-0.55, 0.22, 0.096], [0.0; 3]),
+            body("operator_hand", [-1.35, 0.9, 0.30], [0.0; 3]),
+        ];
+        for k in 1..objects {
+            let name = format!("object_{k}");
+            let angle = -1.0 + 2.0 * (k as f64) / (objects as f64);
+            let z = [0.3, 0.6, 0.9][k % 3];
+            let position = [1.05 * angle.cos(), 1.05 * angle.sin(), z];
+            let velocity = if k % 3 == 0 { [0.05 * angle.cos(), 0.05 * angle.sin(), 0.0] } else { [0.0; 3] };
+            let (config_shape, geom) = match k % 3 {
+                0 => ("{ type = \"sphere\", radius_m = 0.06 }", "type=\"sphere\" size=\"0.06\""),
+                1 => {
+                    ("{ type = \"box\", half_extents_m = [0.08, 0.06, 0.05] }", "type=\"box\" size=\"0.08 0.06 0.05\"")
+                }
+                _ => (
+                    "{ type = \"cylinder\", radius_m = 0.07, half_height_m = 0.1 }",
+                    "type=\"cylinder\" size=\"0.07 0.1\"",
+                ),
+            };
+            toml.push_str(&format!(
+                "\n[[obstacles]]\nbody = \"{name}\"\nshape = {config_shape}\nclearance_m = 0.1\n\
+                 min_clearance_m = 0.05\nrelaxable = false\nmax_age_s = 0.05\nmax_speed_mps = 1.0\n"
+            ));
+            mocap.push_str(&format!(
+                "    <body name=\"{name}\" mocap=\"true\" pos=\"{} {} {}\">\n      \
+                 <geom name=\"{name}\" {geom} contype=\"2\" conaffinity=\"1\"/>\n    </body>\n",
+                position[0], position[1], position[2]
+            ));
+            bodies.push(body(&name, position, velocity));
+        }
+        let config = CellConfig::from_toml(&toml, "crowded cell")
+            .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e.to_string()))?;
+        // The shipped scene, less its keyframe (sized for two mocap bodies), plus the objects.
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/mjcf");
+        let shipped = std::fs::read_to_string(root.join("scene.xml"))?;
+        let without_key = match (shipped.find("<keyframe>"), shipped.find("</keyframe>")) {
+            (Some(a), Some(b)) => format!("{}{}", &shipped[..a], &shipped[b + "</keyframe>".len()..]),
+            _ => shipped,
+        };
+        let scene_xml = without_key.replacen("  </worldbody>", &format!("{mocap}  </worldbody>"), 1);
+        std::fs::create_dir_all(dir)?;
+        std::fs::copy(root.join("ur10e.xml"), dir.join("ur10e.xml"))?;
+        let path = dir.join(format!("crowd_{objects}.xml"));
+        std::fs::write(&path, scene_xml)?;
+        Ok(Crowd { config, scene: Scene::File(path), bodies })
+    }
+
+    fn body(name: &str, position_m: [f64; 3], velocity_mps: [f64; 3]) -> BodyState {
+        BodyState { name: name.into(), position_m, quaternion_wxyz: [1.0, 0.0, 0.0, 0.0], velocity_mps }
+    }
+}

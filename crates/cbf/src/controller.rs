@@ -35,6 +35,12 @@ use hrc_kinematics::{DOF, KinematicsData, RobotModel};
 use crate::geometry::{Shape, flat_stretch, segment_proximity};
 use crate::qp::{CapacityError, Qp, QpSolver, QpStatus, dot};
 
+/// The most decision variables a tick assembles (a row is built on the stack): 6 joint
+/// velocities, the task slack and one η per obstacle, so at most 57 obstacles;
+/// [`CbfController::new`] refuses more. Rows have no fixed bound: the QP and the dense
+/// solver are sized from [`CbfController::capacity`].
+pub const MAX_VARIABLES: usize = 64;
+
 /// Weight of η relative to δ in the relaxation search.
 pub const RELAXATION_WEIGHT_RATIO: f64 = 1e-3;
 
@@ -314,12 +320,26 @@ pub struct CbfController {
 pub enum BuildError {
     /// A parameter is out of range.
     Param(ParamError),
+    /// More obstacles than the QP's decision vector has room for.
+    Capacity {
+        /// Obstacles asked for (operator included).
+        obstacles: usize,
+        /// Decision variables they would need in the relaxation search.
+        variables: usize,
+        /// The most the controller assembles.
+        max_variables: usize,
+    },
 }
 
 impl std::fmt::Display for BuildError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             BuildError::Param(e) => write!(f, "{e}"),
+            BuildError::Capacity { obstacles, variables, max_variables } => write!(
+                f,
+                "{obstacles} obstacles need {variables} QP variables (6 joints, the task slack and one η \
+                 each), more than the {max_variables} the controller assembles"
+            ),
         }
     }
 }
@@ -332,6 +352,13 @@ impl CbfController {
         params.validate().map_err(BuildError::Param)?;
         let ncaps = model.capsules.len();
         let max_n = DOF + 1 + max_obstacles;
+        if max_n > MAX_VARIABLES {
+            return Err(BuildError::Capacity {
+                obstacles: max_obstacles,
+                variables: max_n,
+                max_variables: MAX_VARIABLES,
+            });
+        }
         let max_m = 1 + DOF + ncaps * (3 * max_obstacles + params.planes.len()) + 4 * DOF;
         let kin = KinematicsData::new(&model);
         Ok(CbfController {
@@ -435,7 +462,7 @@ impl CbfController {
                 n += 1;
             }
         }
-        if n > 64 {
+        if n > MAX_VARIABLES {
             return false;
         }
         if self.qp.reset(n).is_err() {
@@ -452,7 +479,7 @@ impl CbfController {
                 _ => 2.0 * p.slack_weight * RELAXATION_WEIGHT_RATIO,
             };
         }
-        let mut row = [0.0f64; 64];
+        let mut row = [0.0f64; MAX_VARIABLES];
         let row = &mut row[..n];
 
         // Position task.

@@ -150,12 +150,63 @@ impl Shape {
     }
 }
 
-/// Iterations of the golden-section search along the segment (the distance to a convex
-/// shape is convex along a line, so the search converges to the closest point); 24
-/// iterations narrow it to 1e-5 of the segment's length (6 µm on the upper arm).
-const SEARCH_ITERATIONS: usize = 24;
+/// How far above the band's level an end of a flat stretch may lie, m.
+const EDGE_TOLERANCE_M: f64 = 1e-6;
+
+/// Bracket width at which the searches along a segment stop, m: far below anything the
+/// barrier rows can resolve (the golden-section search this replaces stopped at 1e-5
+/// of the segment's length, 6 µm on the upper arm).
+const SEARCH_TOLERANCE_M: f64 = 1e-7;
+
+/// A root of `g`, which is non-decreasing on `[lo, hi]` with `g(lo) < 0 < g(hi)`.
+///
+/// Regula falsi with the Illinois modification, and a bisection every third step, so that
+/// a jump of `g` (a subgradient inside a box) cannot stall it: a smooth `g` converges
+/// superlinearly (4–8 evaluations here), anything monotone at least linearly. Stops when
+/// the bracket is narrower than `tol` (in units of the parameter) and returns its
+/// endpoint with the smaller `|g|`.
+fn bracketed_root(
+    mut g: impl FnMut(f64) -> f64,
+    (mut lo, mut g_lo): (f64, f64),
+    (mut hi, mut g_hi): (f64, f64),
+    tol: f64,
+) -> f64 {
+    // Which end was kept last time: the Illinois step halves the value of an end kept twice.
+    let mut kept = 0i8;
+    for i in 0..64 {
+        if hi - lo <= tol {
+            break;
+        }
+        let secant = lo - g_lo * (hi - lo) / (g_hi - g_lo);
+        let t = if i % 3 == 2 || !(secant > lo && secant < hi) { 0.5 * (lo + hi) } else { secant };
+        let g_t = g(t);
+        if g_t == 0.0 {
+            return t;
+        }
+        if g_t < 0.0 {
+            (lo, g_lo) = (t, g_t);
+            if kept == 1 {
+                g_hi *= 0.5;
+            }
+            kept = 1;
+        } else {
+            (hi, g_hi) = (t, g_t);
+            if kept == -1 {
+                g_lo *= 0.5;
+            }
+            kept = -1;
+        }
+    }
+    if -g_lo <= g_hi { lo } else { hi }
+}
 
 /// Closest approach between the segment `a`–`b` and `shape`.
+///
+/// Spheres have a closed form. For boxes and cylinders the distance is convex along the
+/// segment, and its derivative along it is the surface normal dotted with the segment's
+/// direction (the normal is the distance's gradient; inside the shape a subgradient), a
+/// non-decreasing function: the closest point is an end of the segment or the root of
+/// that derivative, found by [`bracketed_root`].
 pub fn segment_proximity(a: &Point3<f64>, b: &Point3<f64>, shape: &Shape) -> Proximity {
     let (center, rotation) = match shape {
         Shape::Sphere { center, .. } => {
@@ -173,38 +224,17 @@ pub fn segment_proximity(a: &Point3<f64>, b: &Point3<f64>, shape: &Shape) -> Pro
     let la = rotation.inverse_transform_vector(&(a - center));
     let lb = rotation.inverse_transform_vector(&(b - center));
     let lab = lb - la;
-    let f = |t: f64| shape.local_distance(&(la + lab * t)).0;
-    let (mut lo, mut hi) = (0.0f64, 1.0f64);
-    const INV_PHI: f64 = 0.618_033_988_749_894_9;
-    let mut x1 = hi - INV_PHI * (hi - lo);
-    let mut x2 = lo + INV_PHI * (hi - lo);
-    let (mut f1, mut f2) = (f(x1), f(x2));
-    for _ in 0..SEARCH_ITERATIONS {
-        if f1 <= f2 {
-            hi = x2;
-            x2 = x1;
-            f2 = f1;
-            x1 = hi - INV_PHI * (hi - lo);
-            f1 = f(x1);
-        } else {
-            lo = x1;
-            x1 = x2;
-            f1 = f2;
-            x2 = lo + INV_PHI * (hi - lo);
-            f2 = f(x2);
-        }
-    }
-    let mut best = 0.5 * (lo + hi);
-    let mut best_d = f(best);
-    for t in [0.0, 1.0] {
-        let d = f(t);
-        if d < best_d {
-            best = t;
-            best_d = d;
-        }
-    }
-    let (d, n_local) = shape.local_distance(&(la + lab * best));
-    Proximity { distance_m: d, point: a + (b - a) * best, normal: rotation.transform_vector(&n_local) }
+    let len = lab.norm();
+    let slope = |t: f64| shape.local_distance(&(la + lab * t)).1.dot(&lab);
+    let g0 = slope(0.0);
+    let t = if len <= SEARCH_TOLERANCE_M || g0 >= 0.0 {
+        0.0
+    } else {
+        let g1 = slope(1.0);
+        if g1 <= 0.0 { 1.0 } else { bracketed_root(slope, (0.0, g0), (1.0, g1), SEARCH_TOLERANCE_M / len) }
+    };
+    let (d, n_local) = shape.local_distance(&(la + lab * t));
+    Proximity { distance_m: d, point: a + (b - a) * t, normal: rotation.transform_vector(&n_local) }
 }
 
 /// The ends of the stretch of the segment that is within `band_m` of its closest
@@ -245,17 +275,42 @@ pub fn flat_stretch(
     if !lo_in && !hi_in {
         return None;
     }
-    // Bisect for the last t on each side that is still within the band.
+    // The edge of the band on each side of t0: where f reaches `level`, within 1 µm
+    // above it. The signed distance of a convex shape is convex along a line, so Newton's
+    // method from the outside end (the derivative is the normal dotted with the segment)
+    // approaches the edge from outside without ever passing it, quadratically near it:
+    // 2–4 evaluations. A step that stalls or leaves the interval falls back on
+    // `bracketed_root`.
+    let with_slope = |t: f64| {
+        let (d, n) = shape.local_distance(&(la + lab * t));
+        (d - level, n.dot(&lab))
+    };
     let edge = |inside: f64, outside: f64| {
-        let (mut i, mut o) = (inside, outside);
-        if f(o) <= level {
-            return o;
+        let (mut t, (mut h, mut g)) = (outside, with_slope(outside));
+        for _ in 0..8 {
+            if h <= EDGE_TOLERANCE_M {
+                return t;
+            }
+            let next = t - h / g;
+            // Strictly between `inside` and `t`.
+            if !((next - inside) * (t - inside) > 0.0 && (t - next) * (t - inside) > 0.0) {
+                break;
+            }
+            t = next;
+            (h, g) = with_slope(t);
         }
-        for _ in 0..12 {
-            let m = 0.5 * (i + o);
-            if f(m) <= level { i = m } else { o = m }
+        if h <= EDGE_TOLERANCE_M {
+            return t;
         }
-        i
+        let h_in = (f(inside) - level).min(-f64::MIN_POSITIVE);
+        let tol = EDGE_TOLERANCE_M / len;
+        let h_of = |t: f64| f(t) - level;
+        let root = if inside < t {
+            bracketed_root(h_of, (inside, h_in), (t, h), tol)
+        } else {
+            -bracketed_root(|s| h_of(-s), (-inside, h_in), (-t, h), tol)
+        };
+        if f(root) <= level + EDGE_TOLERANCE_M { root } else { inside }
     };
     let t_lo = if lo_in { edge(t0, 0.0) } else { t0 };
     let t_hi = if hi_in { edge(t0, 1.0) } else { t0 };
@@ -335,6 +390,42 @@ mod tests {
             // The sampled reference is an upper bound of the true minimum (5e-4 m sampling).
             proptest::prop_assert!(p.distance_m >= reference - 5e-4, "{} vs {}", p.distance_m, reference);
             proptest::prop_assert!((p.normal.norm() - 1.0).abs() < 1e-9);
+        }
+
+        #[test]
+        fn segment_search_matches_a_fine_golden_section(
+            a in proptest::array::uniform3(-2.0f64..2.0), b in proptest::array::uniform3(-2.0f64..2.0),
+            rot in proptest::array::uniform3(-3.0f64..3.0), box_shape in proptest::bool::ANY,
+        ) {
+            let (a, b) = (Point3::from(a), Point3::from(b));
+            let rotation = UnitQuaternion::from_scaled_axis(Vector3::from(rot));
+            let shape = if box_shape {
+                Shape::Box { center: Point3::new(0.1, 0.2, 0.3), rotation, half_extents_m: Vector3::new(0.3, 0.2, 0.5) }
+            } else {
+                Shape::Cylinder { center: Point3::new(0.1, 0.2, 0.3), rotation, radius_m: 0.3, half_height_m: 0.4 }
+            };
+            // Golden section to machine precision, and both ends.
+            let f = |t: f64| shape.point_distance(&(a + (b - a) * t)).0;
+            let (mut lo, mut hi) = (0.0f64, 1.0f64);
+            for _ in 0..80 {
+                let (x1, x2) = (hi - 0.618_033_988_749_895 * (hi - lo), lo + 0.618_033_988_749_895 * (hi - lo));
+                if f(x1) <= f(x2) { hi = x2 } else { lo = x1 }
+            }
+            let reference = f(0.5 * (lo + hi)).min(f(0.0)).min(f(1.0));
+            let p = segment_proximity(&a, &b, &shape);
+            // Outside the distance is smooth and the search superlinear; inside it is a
+            // maximum of faces, with a kink at the minimum that the bracket pins to 1e-7 m.
+            let tol = if reference > 0.0 { 1e-9 } else { 2e-7 };
+            proptest::prop_assert!((p.distance_m - reference).abs() < tol, "{} vs {}", p.distance_m, reference);
+            proptest::prop_assert!((shape.point_distance(&p.point).0 - p.distance_m).abs() < 1e-12);
+            if let Some((lo, hi)) = flat_stretch(&a, &b, &shape, &p, 0.003, 0.01) {
+                // Both ends lie within the band (to its edge's tolerance), at least the
+                // minimum length apart.
+                for end in [lo, hi] {
+                    proptest::prop_assert!(shape.point_distance(&end).0 <= p.distance_m + 0.003 + EDGE_TOLERANCE_M + 1e-12);
+                }
+                proptest::prop_assert!((hi - lo).norm() >= 0.01 - 1e-12);
+            }
         }
     }
 }

@@ -28,8 +28,8 @@ pub mod qp;
 pub use active_set::ActiveSetSolver;
 pub use clarabel_solver::ClarabelSolver;
 pub use controller::{
-    CapsuleGuard, CbfController, CbfOutput, CbfParams, CbfStatus, Obstacle, ObstacleKind, ParamError, Plane,
-    Relaxation, RowKind, RowReport, TaskSpec,
+    BuildError, CapsuleGuard, CbfController, CbfOutput, CbfParams, CbfStatus, MAX_VARIABLES, Obstacle, ObstacleKind,
+    ParamError, Plane, Relaxation, RowKind, RowReport, TaskSpec,
 };
 pub use geometry::{Proximity, Shape, segment_proximity};
 pub use qp::{Qp, QpSolver, QpStatus};

@@ -195,9 +195,10 @@ fn readable(v: f64) -> String {
     if v != 0.0 && v.is_finite() && !(1e-4..1e7).contains(&v.abs()) { format!("{v:e}") } else { format!("{v}") }
 }
 
-/// Objects a configuration may name: each is a constraint row of the 500 Hz QP, so
-/// their number is bounded like every other value.
-pub const MAX_OBJECTS: usize = 8;
+/// Objects a configuration may name: each adds rows to the 500 Hz QP (up to three per
+/// arm capsule) and a variable to the relaxation search, so their number is bounded like
+/// every other value, at what the prediction benchmark's growth table covers.
+pub const MAX_OBJECTS: usize = 16;
 
 impl CellConfig {
     /// Parses and validates a TOML document; `origin` names it in errors.
@@ -422,6 +423,24 @@ mod tests {
         assert_eq!(c.obstacles[0].body, "turtlebot");
         assert!(c.obstacles[0].relaxable);
         assert_eq!(c.cbf_params().planes.len(), 1);
+    }
+
+    #[test]
+    fn at_most_max_objects_objects() {
+        let with = |extra: usize| {
+            let mut text = DEFAULT_CELL_TOML.to_owned();
+            for k in 0..extra {
+                text.push_str(&format!(
+                    "\n[[obstacles]]\nbody = \"box_{k}\"\nshape = {{ type = \"sphere\", radius_m = 0.05 }}\n\
+                     clearance_m = 0.1\nmin_clearance_m = 0.05\nrelaxable = false\nmax_age_s = 0.05\nmax_speed_mps = 1.0\n"
+                ));
+            }
+            CellConfig::from_toml(&text, "t.toml")
+        };
+        assert_eq!(with(MAX_OBJECTS - 1).expect("the most objects").obstacles.len(), MAX_OBJECTS);
+        let e = with(MAX_OBJECTS).expect_err("one too many");
+        assert_eq!(e.field, "obstacles", "{e}");
+        assert!(e.to_string().contains(&format!("at most {MAX_OBJECTS} objects, has {}", MAX_OBJECTS + 1)), "{e}");
     }
 
     #[test]

@@ -173,3 +173,20 @@ proptest! {
         prop_assert!(reached.is_some(), "goal {:?} not reached in 20 s", goal);
     }
 }
+
+/// More obstacles than the decision vector holds: refused when the controller is built,
+/// with the numbers, never a zero command in the middle of a job.
+#[test]
+fn too_many_obstacles_are_refused_at_start_up() {
+    let cfg = CellConfig::default_cell().expect("valid");
+    let most = hrc_cbf::MAX_VARIABLES - 7;
+    assert!(CbfController::new(ur10e_model().expect("urdf"), cfg.cbf_params(), most).is_ok());
+    let e = CbfController::new(ur10e_model().expect("urdf"), cfg.cbf_params(), most + 1).expect_err("refused");
+    assert!(
+        matches!(e, hrc_cbf::BuildError::Capacity { obstacles, variables, .. } if obstacles == most + 1 && variables == hrc_cbf::MAX_VARIABLES + 1)
+    );
+    assert!(
+        e.to_string().contains(&format!("{} obstacles need {} QP variables", most + 1, hrc_cbf::MAX_VARIABLES + 1)),
+        "{e}"
+    );
+}

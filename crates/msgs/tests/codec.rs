@@ -173,9 +173,9 @@ fn any_message_by_channel() {
     assert!(matches!(AnyMessage::decode("NOPE", &bytes), Err(ChannelError::UnknownChannel(c)) if c == "NOPE"));
     assert!(matches!(AnyMessage::decode(channels::MOCAP, &bytes), Err(ChannelError::Decode { .. })));
     // Every project type has a channel, and every channel a type.
-    // Nested-only: rigid_body_t, limit_setting_t, constraint_status_t, alternative_t, slot_t,
-    // auth_t, node_stream_t, node_counter_t.
-    assert_eq!(channels::ALL.len(), hrc::ALL_TYPES.len() - 8, "the 8 nested-only types have no channel");
+    // Nested-only: rigid_body_t, limit_setting_t, constraint_status_t, alternative_t,
+    // prediction_phase_t, prediction_work_t, slot_t, auth_t, node_stream_t, node_counter_t.
+    assert_eq!(channels::ALL.len(), hrc::ALL_TYPES.len() - 10, "the 10 nested-only types have no channel");
     for (_, ty) in channels::ALL {
         assert!(hrc::ALL_TYPES.iter().any(|(n, _)| n == ty), "{ty}");
     }

@@ -4,7 +4,8 @@
 //! configuration. [`Predictor::predict`] takes a [`Snapshot`] (joint state and tracked
 //! bodies with their velocities) and a [`PredictionSpec`], and rolls the closed loop of the
 //! *same* CBF-QP code as the live controller (`hrc_cbf::CbfController`) forward in MuJoCo,
-//! 2 ms per step, with the obstacles extrapolated along their tracked velocities:
+//! one 2 ms control period of two 1 ms physics steps at a time, with the obstacles
+//! extrapolated along their tracked velocities:
 //!
 //! - **feasible** when the tool reaches the goal within the horizon, no arm geom touches
 //!   anything, no joint limit is crossed and every clearance holds (1 cm tolerance);
@@ -12,10 +13,12 @@
 //!   task stayed from its goal and which clearance held it back, which joint hit its limit.
 //!
 //! When infeasible and relaxation is allowed, the relaxed problem (η free on the relaxable
-//! clearances) is rolled out to learn how close the arm must get; candidate alternatives
-//! (a smaller clearance, a lower speed, both) are derived from it and each is
-//! **re-simulated with the relaxed values as hard limits**; the ones that work are ranked
-//! by the size of the relaxation, then by completion time.
+//! clearances) is rolled out to learn how close the arm must get — a kinematic screen, in
+//! which the arm follows the command exactly, at half a MuJoCo period's cost; candidate
+//! alternatives (a smaller clearance, a lower speed, both) are derived from it and each is
+//! **re-simulated in MuJoCo with the relaxed values as hard limits**; the ones that work
+//! are ranked by the size of the relaxation, then by completion time. [`Work`] tells where
+//! an answer's time went.
 //!
 //! Rollouts never touch a live twin: each worker thread owns an `MjData` into which the
 //! snapshot is copied, so the same snapshot gives the same answer, bit for bit, with any
@@ -32,6 +35,13 @@ use hrc_kinematics::RobotModel;
 
 use crate::plant::CellIndex;
 use crate::{Scene, TwinError};
+
+/// The most alternatives one prediction searches for: each costs a verifying rollout,
+/// and the prediction benchmark's growth table covers up to this many.
+pub const MAX_ALTERNATIVES: usize = 16;
+
+/// The longest horizon, s: a rollout's cost grows with it until the task ends or stalls.
+pub const MAX_HORIZON_S: f64 = 60.0;
 
 /// A tracked body at the snapshot's time.
 #[derive(Debug, Clone, PartialEq)]
@@ -118,7 +128,7 @@ pub struct Rollout {
     pub joint_limit_violation_rad: f64,
     /// Ticks without a QP solution.
     pub qp_failures: usize,
-    /// Simulated steps.
+    /// Control periods simulated.
     pub steps: usize,
     /// The run stopped early because the task made no progress for 1 s.
     pub stalled: bool,
@@ -158,6 +168,69 @@ pub struct Prediction {
     pub candidates_tried: usize,
     /// Wall time of the whole answer, ms.
     pub wall_time_ms: f64,
+    /// Where the answer's work went.
+    pub work: Work,
+}
+
+/// The work of one phase of an answer.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PhaseWork {
+    /// Rollouts run.
+    pub rollouts: usize,
+    /// Control periods simulated.
+    pub periods: usize,
+    /// MuJoCo steps taken: [`Work::physics_steps_per_period`] per period, none in the
+    /// kinematic relaxed search.
+    pub physics_steps: usize,
+    /// Time the worker threads spent on it, summed over the threads, ms.
+    pub busy_ms: f64,
+}
+
+impl PhaseWork {
+    fn add(&mut self, periods: usize, physics_steps: usize, busy_ms: f64) {
+        self.rollouts += 1;
+        self.periods += periods;
+        self.physics_steps += physics_steps;
+        self.busy_ms += busy_ms;
+    }
+}
+
+/// Where an answer's time went, phase by phase. The busy times add up to at most
+/// `threads` × the wall time; what is left is waiting (a worker with nothing to start).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Work {
+    /// The nominal rollout.
+    pub nominal: PhaseWork,
+    /// The relaxed rollout that tells how far a limit must give, and the candidates
+    /// derived from it.
+    pub relaxed_search: PhaseWork,
+    /// The verifying rollouts of the candidates.
+    pub verification: PhaseWork,
+    /// Speculative rollouts stopped because the nominal task turned out feasible (the
+    /// relaxed search and verification start before the nominal verdict is known, so
+    /// that both cores are busy from the start; the ones not yet started are dropped).
+    pub cancelled: PhaseWork,
+    /// MuJoCo steps per control period.
+    pub physics_steps_per_period: usize,
+    /// Worker threads.
+    pub threads: usize,
+}
+
+impl Work {
+    /// The phases in order: nominal, relaxed search, verification, cancelled.
+    pub fn phases(&self) -> [&PhaseWork; 4] {
+        [&self.nominal, &self.relaxed_search, &self.verification, &self.cancelled]
+    }
+
+    /// Control periods simulated in all phases.
+    pub fn periods(&self) -> usize {
+        self.phases().iter().map(|p| p.periods).sum()
+    }
+
+    /// MuJoCo steps taken in all phases.
+    pub fn physics_steps(&self) -> usize {
+        self.phases().iter().map(|p| p.physics_steps).sum()
+    }
 }
 
 /// Errors of a prediction: bad input, never a verdict from bad data.
@@ -187,7 +260,7 @@ impl std::fmt::Display for PredictError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             PredictError::NonFinite(what) => write!(f, "{what} is not finite"),
-            PredictError::Horizon(h) => write!(f, "horizon {h} s must be in (0, 60]"),
+            PredictError::Horizon(h) => write!(f, "horizon {h} s must be in (0, {MAX_HORIZON_S}]"),
             PredictError::MissingBody(n) => write!(f, "the snapshot has no pose for {n:?}"),
             PredictError::UnknownBody(n) => write!(f, "body {n:?} is not in the scene"),
             PredictError::Range { field, value } => write!(f, "{field} = {value} is out of range"),
@@ -203,6 +276,9 @@ impl std::error::Error for PredictError {}
 /// The cell in MuJoCo, resolved once.
 struct TwinModel {
     model: MjModel,
+    /// The same model with collision detection off, for every physics step of a control
+    /// period but the first (see [`Worker::step_period`]).
+    contact_free: MjModel,
     index: CellIndex,
     geom_names: Vec<String>,
     /// Physics steps per control period.
@@ -247,8 +323,14 @@ impl Predictor {
         let scene_bodies: Vec<&str> = index.mocap.iter().map(|(n, _)| n.as_str()).collect();
         cfg.check_bodies(&scene_bodies).map_err(TwinError::Configuration)?;
         let template = cbf_controller(&cfg, robot).map_err(TwinError::Cbf)?;
+        let mut contact_free = model.clone();
+        contact_free.opt_mut().disableflags |= MjtDisableBit::mjDSBL_CONTACT as i32;
+        // `Worker::step_period` swaps the two under one data: they must agree in layout.
+        if !model.is_compatible_with_model(&contact_free) {
+            return Err(TwinError::Config { field: "contact-free copy of the scene", value: f64::NAN });
+        }
         Ok(Predictor {
-            twin: TwinModel { model, index, geom_names, substeps },
+            twin: TwinModel { model, contact_free, index, geom_names, substeps },
             cfg,
             template,
             threads: threads.max(1),
@@ -296,7 +378,7 @@ impl Predictor {
         if !finite(&spec.goal_m) {
             return Err(PredictError::NonFinite("the goal"));
         }
-        if !(spec.horizon_s.is_finite() && spec.horizon_s > 0.0 && spec.horizon_s <= 60.0) {
+        if !(spec.horizon_s.is_finite() && spec.horizon_s > 0.0 && spec.horizon_s <= MAX_HORIZON_S) {
             return Err(PredictError::Horizon(spec.horizon_s));
         }
         if !(spec.tolerance_m.is_finite() && spec.tolerance_m > 0.0) {
@@ -304,6 +386,9 @@ impl Predictor {
         }
         if !(spec.speed_scale.is_finite() && spec.speed_scale > 0.0 && spec.speed_scale <= 1.0) {
             return Err(PredictError::Range { field: "speed_scale", value: spec.speed_scale });
+        }
+        if spec.max_alternatives > MAX_ALTERNATIVES {
+            return Err(PredictError::Range { field: "max_alternatives", value: spec.max_alternatives as f64 });
         }
         if spec.clearance_m.len() != self.cfg.obstacles.len() {
             return Err(PredictError::Range { field: "clearance_m (count)", value: spec.clearance_m.len() as f64 });
@@ -327,7 +412,7 @@ impl Predictor {
             Candidate { clearance_m: spec.clearance_m.clone(), speed_scale: spec.speed_scale, relax: Relaxation::Off };
         let any_relaxable = self.cfg.obstacles.iter().any(|o| o.relaxable);
         let search = spec.allow_relaxation && spec.max_alternatives > 0 && any_relaxable;
-        let (runs, candidates) = self.run_pipeline(snap, spec, nominal, search);
+        let (runs, candidates, work) = self.run_pipeline(snap, spec, nominal, search);
         let nominal_run = runs[0].clone();
         let (feasible, reason, reason_text) = self.verdict(&nominal_run, spec);
         let mut prediction = Prediction {
@@ -338,6 +423,7 @@ impl Predictor {
             alternatives: Vec::new(),
             candidates_tried: 0,
             wall_time_ms: 0.0,
+            work,
         };
         if !feasible && spec.allow_relaxation && spec.max_alternatives > 0 {
             if search {
@@ -538,15 +624,17 @@ impl Predictor {
     /// Runs the nominal rollout and, when `search`, the relaxed one, on the worker
     /// threads; as soon as the relaxed one is done its candidates join the queue, so that
     /// their verification overlaps the nominal rollout. When the nominal turns out
-    /// feasible no further candidate is started. Returns the rollouts in job order
-    /// (nominal, relaxed, candidates…) and the candidates.
+    /// feasible no further candidate is started and the ones under way stop at their next
+    /// check (every [`CANCEL_CHECK_PERIODS`] periods). Returns the rollouts in job order
+    /// (nominal, relaxed, candidates…), the candidates and the work done.
     fn run_pipeline(
         &self,
         snap: &Snapshot,
         spec: &PredictionSpec,
         nominal: Candidate,
         search: bool,
-    ) -> (Vec<Rollout>, Vec<Candidate>) {
+    ) -> (Vec<Rollout>, Vec<Candidate>, Work) {
+        use std::sync::atomic::{AtomicBool, Ordering};
         use std::sync::{Condvar, Mutex};
         struct Queue {
             jobs: Vec<Candidate>,
@@ -555,6 +643,7 @@ impl Predictor {
             in_flight: usize,
             expanded: bool,
             cancelled: bool,
+            work: Work,
         }
         let mut jobs = vec![nominal.clone()];
         if search {
@@ -568,7 +657,14 @@ impl Predictor {
             in_flight: 0,
             expanded: !search,
             cancelled: false,
+            work: Work {
+                physics_steps_per_period: self.twin.substeps,
+                threads: self.threads.max(1),
+                ..Work::default()
+            },
         });
+        // Set with `Queue::cancelled`, read by the rollouts under way without the lock.
+        let stop = AtomicBool::new(false);
         let changed = Condvar::new();
         let moving = snap.bodies.iter().any(|b| b.velocity_mps.iter().any(|v| v.abs() > 1e-3));
         let lock = || queue.lock().unwrap_or_else(|p| p.into_inner());
@@ -590,10 +686,28 @@ impl Predictor {
                         q = changed.wait(q).unwrap_or_else(|p| p.into_inner());
                     }
                 };
-                let r = w.rollout(self, snap, spec, &job);
+                let started = Instant::now();
+                // The nominal rollout is never stopped: it is what decides.
+                let r = w.rollout(self, snap, spec, &job, (i > 0).then_some(&stop));
+                let busy_ms = started.elapsed().as_secs_f64() * 1e3;
                 let mut q = lock();
+                let phase = match i {
+                    _ if r.is_err() => &mut q.work.cancelled,
+                    0 => &mut q.work.nominal,
+                    1 if search => &mut q.work.relaxed_search,
+                    _ => &mut q.work.verification,
+                };
+                let periods = r.as_ref().map_or_else(|periods| *periods, |r| r.steps);
+                let per_period = if job.relax == Relaxation::On { 0 } else { self.twin.substeps };
+                phase.add(periods, periods * per_period, busy_ms);
+                let Ok(r) = r else {
+                    q.in_flight -= 1;
+                    changed.notify_all();
+                    continue;
+                };
                 if i == 0 && self.verdict(&r, spec).0 {
                     q.cancelled = true;
+                    stop.store(true, Ordering::Relaxed);
                 }
                 if i == 1 && !q.expanded {
                     let more = self.candidates(spec, &r, moving);
@@ -619,7 +733,7 @@ impl Predictor {
         let q = queue.into_inner().unwrap_or_else(|p| p.into_inner());
         let candidates = q.jobs[n.min(q.jobs.len())..].to_vec();
         let results = q.results.into_iter().map(Option::unwrap_or_default).collect();
-        (results, candidates)
+        (results, candidates, q.work)
     }
 }
 
@@ -644,6 +758,10 @@ impl Default for Rollout {
     }
 }
 
+/// How often a speculative rollout looks whether it is still wanted, periods (0.1 s of
+/// simulated time; an atomic load, far below a period's cost).
+const CANCEL_CHECK_PERIODS: usize = 50;
+
 /// Speakable name of a body or geom ("upper_arm" → "upper arm").
 fn speak(name: &str) -> String {
     name.replace('_', " ")
@@ -665,6 +783,52 @@ struct Worker<'m> {
 }
 
 impl<'m> Worker<'m> {
+    /// One control period: the command held over the physics steps, each limited to what
+    /// the servo's torque allows. Collisions are detected in the first step only, at the
+    /// period's start; the later steps use the contact-free copy of the model. A rollout
+    /// ends at its first arm contact, so contact forces never shape one beyond the period
+    /// in which it is found, and detecting once per 2 ms period instead of once per 1 ms
+    /// step halves the cost of MuJoCo's collision pipeline (see the prediction benchmark).
+    ///
+    /// Each new (arm geom, other geom) pair in contact is appended to `contacts` with
+    /// the time `t_s`.
+    fn step_period(
+        &mut self,
+        twin: &'m TwinModel,
+        command_radps: &Vector6<f64>,
+        contacts: &mut Vec<(String, String, f64)>,
+        t_s: f64,
+    ) {
+        for s in 0..twin.substeps {
+            for i in 0..6 {
+                let qvel = self.data.qvel()[twin.index.dof_adr[i]];
+                self.data.ctrl_mut()[twin.index.actuator[i]] = twin.index.servo(i, command_radps[i], qvel);
+            }
+            if s == 0 {
+                self.data.step();
+                for con in self.data.contact() {
+                    let [g1, g2] = [con.geom[0] as usize, con.geom[1] as usize];
+                    let (arm, other) = match (twin.index.geom_is_arm[g1], twin.index.geom_is_arm[g2]) {
+                        (true, false) => (g1, g2),
+                        (false, true) => (g2, g1),
+                        _ => continue,
+                    };
+                    let (a, o) = (&twin.geom_names[arm], &twin.geom_names[other]);
+                    if !contacts.iter().any(|(ca, co, _)| (ca, co) == (a, o)) {
+                        contacts.push((a.clone(), o.clone(), t_s));
+                    }
+                }
+                continue;
+            }
+            // SAFETY: `contact_free` is a copy of the data's model that differs only in a
+            // disable flag; `Predictor::new` checked that the two have the same layout.
+            let own = unsafe { self.data.swap_model_unchecked(&twin.contact_free) };
+            self.data.step();
+            // SAFETY: as above, swapping the data's own model back.
+            unsafe { self.data.swap_model_unchecked(own) };
+        }
+    }
+
     fn new(p: &'m Predictor) -> Self {
         Worker {
             data: MjData::new(&p.twin.model),
@@ -674,7 +838,16 @@ impl<'m> Worker<'m> {
         }
     }
 
-    fn rollout(&mut self, p: &Predictor, snap: &Snapshot, spec: &PredictionSpec, c: &Candidate) -> Rollout {
+    /// One closed-loop rollout of candidate `c`; the periods simulated, as an error, when
+    /// `stop` was set before it ended (checked every [`CANCEL_CHECK_PERIODS`] periods).
+    fn rollout(
+        &mut self,
+        p: &'m Predictor,
+        snap: &Snapshot,
+        spec: &PredictionSpec,
+        c: &Candidate,
+        stop: Option<&std::sync::atomic::AtomicBool>,
+    ) -> Result<Rollout, usize> {
         let twin = &p.twin;
         let cfg = &p.cfg;
         let dt = cfg.cbf.dt_s;
@@ -715,6 +888,9 @@ impl<'m> Worker<'m> {
         let tracked: Vec<(&BodyState, usize)> =
             cfg.tracked_bodies().filter_map(|n| body(n).and_then(|b| mocap_of(n).map(|m| (b, m)))).collect();
         for k in 0..steps {
+            if k % CANCEL_CHECK_PERIODS == 0 && stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
+                return Err(k);
+            }
             let t = k as f64 * dt;
             // Obstacles extrapolated along their tracked velocities.
             let data = &mut self.data;
@@ -782,30 +958,22 @@ impl<'m> Worker<'m> {
                 }
                 window_start_error = out.task_error_m;
             }
-            for _ in 0..twin.substeps {
-                // The command as the plant applies it: within the servo's torque limit.
+            if c.relax == Relaxation::On {
+                // The relaxed search is a kinematic screen: it only tells how far a limit
+                // must give, so the arm follows the command exactly (q ← q + u Δt) and
+                // MuJoCo is not stepped. Every candidate derived from it is verified in
+                // MuJoCo, contacts and servo limits included.
                 for i in 0..6 {
-                    let qvel = self.data.qvel()[twin.index.dof_adr[i]];
-                    self.data.ctrl_mut()[twin.index.actuator[i]] = twin.index.servo(i, out.qd_radps[i], qvel);
+                    self.data.qpos_mut()[twin.index.qpos_adr[i]] += out.qd_radps[i] * dt;
+                    self.data.qvel_mut()[twin.index.dof_adr[i]] = out.qd_radps[i];
                 }
-                self.data.step();
-                for con in self.data.contact() {
-                    let [g1, g2] = [con.geom[0] as usize, con.geom[1] as usize];
-                    let (arm, other) = match (twin.index.geom_is_arm[g1], twin.index.geom_is_arm[g2]) {
-                        (true, false) => (g1, g2),
-                        (false, true) => (g2, g1),
-                        _ => continue,
-                    };
-                    let pair = (twin.geom_names[arm].clone(), twin.geom_names[other].clone());
-                    if !r.contacts.iter().any(|(a, o, _)| (a, o) == (&pair.0, &pair.1)) {
-                        r.contacts.push((pair.0, pair.1, t + dt));
-                    }
-                }
+            } else {
+                self.step_period(twin, &out.qd_radps, &mut r.contacts, t + dt);
             }
             if !r.contacts.is_empty() {
                 break;
             }
         }
-        r
+        Ok(r)
     }
 }

@@ -16,7 +16,9 @@ use hrc_msgs::{channels, hrc};
 use hrc_node::{Direction, NodeContext};
 
 use crate::TwinError;
-use crate::predictor::{BodyState, PredictError, Prediction, PredictionSpec, Predictor, Reason, Snapshot};
+use crate::predictor::{
+    BodyState, PhaseWork, PredictError, Prediction, PredictionSpec, Predictor, Reason, Snapshot, Work,
+};
 
 /// The twin's synchronised view of the cell.
 #[derive(Debug, Clone)]
@@ -237,8 +239,27 @@ pub fn result_msg(request_id: i64, p: &Prediction, cfg: &CellConfig) -> hrc::Pre
         num_alternatives: alternatives.len() as i8,
         alternatives,
         wall_time_ms: p.wall_time_ms,
+        work: work_msg(&p.work),
         // Stamped when published.
         auth: hrc::Auth::default(),
+    }
+}
+
+/// The phase breakdown on the wire.
+fn work_msg(w: &Work) -> hrc::PredictionWork {
+    let phase = |p: &PhaseWork| hrc::PredictionPhase {
+        rollouts: i32::try_from(p.rollouts).unwrap_or(i32::MAX),
+        periods: i64::try_from(p.periods).unwrap_or(i64::MAX),
+        physics_steps: i64::try_from(p.physics_steps).unwrap_or(i64::MAX),
+        busy_ms: p.busy_ms,
+    };
+    hrc::PredictionWork {
+        nominal: phase(&w.nominal),
+        relaxed_search: phase(&w.relaxed_search),
+        verification: phase(&w.verification),
+        cancelled: phase(&w.cancelled),
+        physics_steps_per_period: i8::try_from(w.physics_steps_per_period).unwrap_or(i8::MAX),
+        threads: i8::try_from(w.threads).unwrap_or(i8::MAX),
     }
 }
 

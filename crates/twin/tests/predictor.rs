@@ -125,6 +125,46 @@ fn the_same_snapshot_gives_the_same_answer_with_one_or_two_threads() {
     assert_ne!(a.rollout.trajectory_hash, 0);
 }
 
+/// The phase breakdown adds up: every rollout of the answer is in exactly one phase, with
+/// the periods it simulated, and the busy time fits in the threads × the wall time.
+#[test]
+fn the_work_of_an_answer_adds_up() {
+    let sc = scenario("paper_turtlebot_blocks_place.toml");
+    for threads in [1, 2] {
+        let p = predictor(&sc, threads);
+        let (snap, spec) = sc.to_request(&p, HOME_Q_RAD).expect("request");
+        let out = p.predict(&snap, &spec).expect("prediction");
+        let w = out.work;
+        assert_eq!((w.threads, w.physics_steps_per_period), (threads, 2));
+        assert_eq!((w.nominal.rollouts, w.nominal.periods), (1, out.rollout.steps));
+        assert_eq!(w.relaxed_search.rollouts, 1);
+        assert!(w.relaxed_search.periods > 0);
+        // Two MuJoCo steps per period, none in the kinematic relaxed search.
+        assert_eq!(w.nominal.physics_steps, 2 * w.nominal.periods);
+        assert_eq!(w.verification.physics_steps, 2 * w.verification.periods);
+        assert_eq!(w.relaxed_search.physics_steps, 0);
+        // Infeasible: nothing is cancelled, and every candidate was verified.
+        assert_eq!(w.cancelled, hrc_twin::predictor::PhaseWork::default());
+        assert_eq!(w.verification.rollouts, out.candidates_tried);
+        let verified: usize = out.alternatives.iter().map(|a| a.rollout.steps).sum();
+        assert!(w.verification.periods >= verified, "{} < {verified}", w.verification.periods);
+        assert_eq!(w.periods(), w.nominal.periods + w.relaxed_search.periods + w.verification.periods);
+        let busy = w.nominal.busy_ms + w.relaxed_search.busy_ms + w.verification.busy_ms;
+        assert!(busy > 0.0 && busy <= threads as f64 * out.wall_time_ms * 1.01 + 1.0, "{busy} ms busy");
+    }
+    // Feasible as asked: the speculative search is stopped, no candidate is verified.
+    let sc = scenario("free_path.toml");
+    let p = predictor(&sc, 2);
+    let (snap, spec) = sc.to_request(&p, HOME_Q_RAD).expect("request");
+    assert!(spec.allow_relaxation);
+    let out = p.predict(&snap, &spec).expect("prediction");
+    assert!(out.feasible);
+    assert_eq!(out.work.verification.rollouts, 0, "{:?}", out.work);
+    assert_eq!(out.work.relaxed_search.rollouts + out.work.cancelled.rollouts, 1, "{:?}", out.work);
+    let one = predictor(&sc, 1).predict(&snap, &spec).expect("prediction");
+    assert_eq!(one.work.periods(), one.rollout.steps, "one thread never starts the search: {:?}", one.work);
+}
+
 #[test]
 fn bad_input_is_an_error_never_a_verdict() {
     let sc = scenario("free_path.toml");
@@ -150,6 +190,13 @@ fn bad_input_is_an_error_never_a_verdict() {
     let mut far = spec.clone();
     far.goal_m = [-3.0, 0.0, 0.1];
     assert!(matches!(p.predict(&snap, &far), Err(PredictError::GoalOutsideWorkspace(_))));
+    // Beyond the documented caps: an error naming the field, never an unbounded run.
+    let mut many = spec.clone();
+    many.max_alternatives = hrc_twin::predictor::MAX_ALTERNATIVES + 1;
+    assert!(matches!(p.predict(&snap, &many), Err(PredictError::Range { field: "max_alternatives", .. })));
+    let mut longest = spec.clone();
+    longest.horizon_s = hrc_twin::predictor::MAX_HORIZON_S + 1e-9;
+    assert!(matches!(p.predict(&snap, &longest), Err(PredictError::Horizon(_))));
     let mut too_close = spec.clone();
     too_close.clearance_m[0] = 0.01;
     assert!(matches!(p.predict(&snap, &too_close), Err(PredictError::Range { field: "clearance_m", .. })));

@@ -81,6 +81,11 @@ fn the_twin_answers_requests_on_the_bus() {
     let a = &r.alternatives[0];
     assert!(a.feasible && a.d_min_m < 0.2 && a.explanation.contains("turtlebot"), "{a:?}");
     assert!(a.limits.iter().any(|l| l.name == "clearance:turtlebot" && l.relaxed));
+    // Where the answer's time went, on the wire.
+    let w = &r.work;
+    assert_eq!((w.nominal.rollouts, w.relaxed_search.rollouts, w.physics_steps_per_period), (1, 1, 2), "{w:?}");
+    assert!(w.nominal.periods > 0 && w.verification.rollouts >= i32::from(r.num_alternatives), "{w:?}");
+    assert!(w.nominal.busy_ms > 0.0 && w.threads >= 1, "{w:?}");
     // A bad task is refused with the controller's reason.
     lcm.publish(channels::UR10E_STATE, &state()).expect("publish");
     lcm.publish(channels::MOCAP, &frame([-0.55, 0.22, 0.096])).expect("publish");
