@@ -164,7 +164,9 @@ pub struct Prediction {
     pub rollout: Rollout,
     /// Verified alternatives, best first (only feasible ones).
     pub alternatives: Vec<Alternative>,
-    /// Every candidate tried, in generation order (feasible or not).
+    /// Candidates the relaxed search derived. They are verified in the order of their
+    /// relaxation's size until no candidate left could make the list; `work.verification`
+    /// counts the rollouts that ran.
     pub candidates_tried: usize,
     /// Wall time of the whole answer, ms.
     pub wall_time_ms: f64,
@@ -206,9 +208,11 @@ pub struct Work {
     pub relaxed_search: PhaseWork,
     /// The verifying rollouts of the candidates.
     pub verification: PhaseWork,
-    /// Speculative rollouts stopped because the nominal task turned out feasible (the
-    /// relaxed search and verification start before the nominal verdict is known, so
-    /// that both cores are busy from the start; the ones not yet started are dropped).
+    /// Rollouts stopped because they could no longer change the answer: speculative
+    /// ones when the nominal task turned out feasible (the relaxed search and
+    /// verification start before the nominal verdict is known, so that both cores are
+    /// busy from the start), and candidates left once enough had verified. The ones not
+    /// yet started are dropped.
     pub cancelled: PhaseWork,
     /// MuJoCo steps per control period.
     pub physics_steps_per_period: usize,
@@ -413,7 +417,8 @@ impl Predictor {
         let any_relaxable = self.cfg.obstacles.iter().any(|o| o.relaxable);
         let search = spec.allow_relaxation && spec.max_alternatives > 0 && any_relaxable;
         let (runs, candidates, work) = self.run_pipeline(snap, spec, nominal, search);
-        let nominal_run = runs[0].clone();
+        // The nominal rollout is never cancelled.
+        let nominal_run = runs[0].clone().unwrap_or_default();
         let (feasible, reason, reason_text) = self.verdict(&nominal_run, spec);
         let mut prediction = Prediction {
             feasible,
@@ -427,11 +432,13 @@ impl Predictor {
         };
         if !feasible && spec.allow_relaxation && spec.max_alternatives > 0 {
             if search {
+                // Candidates not verified (verification stopped once they could no longer
+                // make the list) are left out.
                 prediction.candidates_tried = candidates.len();
-                let verified = runs[2..].to_vec();
-                let mut alts: Vec<Alternative> = candidates
+                let verified: Vec<(Candidate, Rollout)> =
+                    candidates.into_iter().zip(runs.into_iter().skip(2)).filter_map(|(c, r)| Some((c, r?))).collect();
+                let mut alts: Vec<Alternative> = verified
                     .into_iter()
-                    .zip(verified)
                     .map(|(c, r)| {
                         let ok =
                             self.verdict(&r, &PredictionSpec { clearance_m: c.clearance_m.clone(), ..spec.clone() }).0;
@@ -447,7 +454,8 @@ impl Predictor {
                     .filter(|a| a.feasible)
                     .collect();
                 alts.sort_by(|a, b| {
-                    let (ra, rb) = (self.relaxation_size(spec, a), self.relaxation_size(spec, b));
+                    let size = |a: &Alternative| Self::relaxation_size(spec, &a.clearance_m, a.speed_scale);
+                    let (ra, rb) = (size(a), size(b));
                     ra.total_cmp(&rb).then(
                         a.rollout
                             .time_to_goal_s
@@ -470,14 +478,13 @@ impl Predictor {
 
     /// Relative size of a relaxation: clearance given up (fraction of nominal, summed) plus
     /// speed given up.
-    fn relaxation_size(&self, spec: &PredictionSpec, a: &Alternative) -> f64 {
-        let clearance: f64 = a
-            .clearance_m
+    fn relaxation_size(spec: &PredictionSpec, clearance_m: &[f64], speed_scale: f64) -> f64 {
+        let clearance: f64 = clearance_m
             .iter()
             .zip(&spec.clearance_m)
             .map(|(c, n)| if *n > 0.0 { ((n - c) / n).max(0.0) } else { 0.0 })
             .sum();
-        clearance + (spec.speed_scale - a.speed_scale).max(0.0) / spec.speed_scale
+        clearance + (spec.speed_scale - speed_scale).max(0.0) / spec.speed_scale
     }
 
     fn verdict(&self, r: &Rollout, spec: &PredictionSpec) -> (bool, Reason, String) {
@@ -569,7 +576,8 @@ impl Predictor {
     /// lower one). Candidates: the upper estimate, the midpoint, the lower one, and each
     /// bound 2 cm further (rounded down to a centimetre, never below the floor, duplicates
     /// dropped), each also at 40 % speed, and 40 % speed alone when something moves;
-    /// the first `max_alternatives + 1` of them are verified.
+    /// the first `max_alternatives + 1` of them are kept, sorted by the size of their
+    /// relaxation (the answer's ranking) for verification.
     fn candidates(&self, spec: &PredictionSpec, relaxed: &Rollout, moving: bool) -> Vec<Candidate> {
         let cm = |v: f64| (v * 100.0).floor() / 100.0;
         let pick = |f: &dyn Fn(f64, f64, f64) -> f64| -> Vec<f64> {
@@ -618,6 +626,15 @@ impl Predictor {
         }
         // Verifying costs a rollout each: the most promising first, one spare.
         out.truncate(spec.max_alternatives.max(1) + 1);
+        // Verified in the order of the answer's ranking, so that verification can stop as
+        // soon as no candidate left could make the list (see `run_pipeline`).
+        out.sort_by(|a, b| {
+            Self::relaxation_size(spec, &a.clearance_m, a.speed_scale).total_cmp(&Self::relaxation_size(
+                spec,
+                &b.clearance_m,
+                b.speed_scale,
+            ))
+        });
         out
     }
 
@@ -625,15 +642,17 @@ impl Predictor {
     /// threads; as soon as the relaxed one is done its candidates join the queue, so that
     /// their verification overlaps the nominal rollout. When the nominal turns out
     /// feasible no further candidate is started and the ones under way stop at their next
-    /// check (every [`CANCEL_CHECK_PERIODS`] periods). Returns the rollouts in job order
-    /// (nominal, relaxed, candidates…), the candidates and the work done.
+    /// check (every [`CANCEL_CHECK_PERIODS`] periods); the same happens to the candidates
+    /// left once enough have verified and none of them could rank among the kept ones.
+    /// Returns the rollouts in job order (nominal, relaxed, candidates…; `None` for the
+    /// ones stopped or never started), the candidates and the work done.
     fn run_pipeline(
         &self,
         snap: &Snapshot,
         spec: &PredictionSpec,
         nominal: Candidate,
         search: bool,
-    ) -> (Vec<Rollout>, Vec<Candidate>, Work) {
+    ) -> (Vec<Option<Rollout>>, Vec<Candidate>, Work) {
         use std::sync::atomic::{AtomicBool, Ordering};
         use std::sync::{Condvar, Mutex};
         struct Queue {
@@ -644,6 +663,8 @@ impl Predictor {
             expanded: bool,
             cancelled: bool,
             work: Work,
+            /// Relaxation sizes of the candidates verified feasible so far.
+            verified_sizes: Vec<f64>,
         }
         let mut jobs = vec![nominal.clone()];
         if search {
@@ -657,6 +678,7 @@ impl Predictor {
             in_flight: 0,
             expanded: !search,
             cancelled: false,
+            verified_sizes: Vec::new(),
             work: Work {
                 physics_steps_per_period: self.twin.substeps,
                 threads: self.threads.max(1),
@@ -715,6 +737,27 @@ impl Predictor {
                     q.jobs.extend(more);
                     q.expanded = true;
                 }
+                if i >= n && !q.cancelled {
+                    let c = &q.jobs[i];
+                    let as_candidate = PredictionSpec { clearance_m: c.clearance_m.clone(), ..spec.clone() };
+                    if self.verdict(&r, &as_candidate).0 {
+                        let size = Self::relaxation_size(spec, &c.clearance_m, c.speed_scale);
+                        q.verified_sizes.push(size);
+                        q.verified_sizes.sort_by(f64::total_cmp);
+                    }
+                    // Enough verified, and every candidate not done yet ranks below the
+                    // last one the answer keeps (strictly: a tie is decided by time):
+                    // the rest cannot change the answer.
+                    if let Some(&last_kept) = q.verified_sizes.get(spec.max_alternatives.saturating_sub(1))
+                        && q.verified_sizes.len() >= spec.max_alternatives
+                        && (n..q.jobs.len()).filter(|&j| j != i && q.results[j].is_none()).all(|j| {
+                            Self::relaxation_size(spec, &q.jobs[j].clearance_m, q.jobs[j].speed_scale) > last_kept
+                        })
+                    {
+                        q.cancelled = true;
+                        stop.store(true, Ordering::Relaxed);
+                    }
+                }
                 q.results[i] = Some(r);
                 q.in_flight -= 1;
                 changed.notify_all();
@@ -732,7 +775,7 @@ impl Predictor {
         }
         let q = queue.into_inner().unwrap_or_else(|p| p.into_inner());
         let candidates = q.jobs[n.min(q.jobs.len())..].to_vec();
-        let results = q.results.into_iter().map(Option::unwrap_or_default).collect();
+        let results = q.results;
         (results, candidates, q.work)
     }
 }

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use hrc_config::SolverChoice;
 use hrc_config::{CellConfig, HOME_Q_RAD, ur10e_model};
 use hrc_twin::Scene;
-use hrc_twin::predictor::{PredictError, Predictor, Reason};
+use hrc_twin::predictor::{PredictError, PredictionSpec, Predictor, Reason};
 use hrc_twin::scenario::Scenario;
 
 fn root() -> PathBuf {
@@ -163,6 +163,25 @@ fn the_work_of_an_answer_adds_up() {
     assert_eq!(out.work.relaxed_search.rollouts + out.work.cancelled.rollouts, 1, "{:?}", out.work);
     let one = predictor(&sc, 1).predict(&snap, &spec).expect("prediction");
     assert_eq!(one.work.periods(), one.rollout.steps, "one thread never starts the search: {:?}", one.work);
+}
+
+/// Candidates are verified in the order of the answer's ranking, and verification stops
+/// once no candidate left could make the list: asked for one alternative, one thread
+/// verifies one, and it is the best of the full answer.
+#[test]
+fn verification_stops_when_the_rest_cannot_change_the_answer() {
+    let sc = scenario("paper_turtlebot_blocks_place.toml");
+    let p = predictor(&sc, 1);
+    let (snap, spec) = sc.to_request(&p, HOME_Q_RAD).expect("request");
+    let full = p.predict(&snap, &spec).expect("prediction");
+    let one = p.predict(&snap, &PredictionSpec { max_alternatives: 1, ..spec.clone() }).expect("prediction");
+    assert_eq!(one.alternatives.len(), 1);
+    assert_eq!(one.alternatives[0], full.alternatives[0], "the best alternative either way");
+    assert_eq!(one.candidates_tried, 2, "one wanted, one spare");
+    assert_eq!(one.work.verification.rollouts, 1, "{:?}", one.work);
+    // Two threads may verify the spare as well; the answer is the same.
+    let two = predictor(&sc, 2).predict(&snap, &PredictionSpec { max_alternatives: 1, ..spec }).expect("prediction");
+    assert_eq!(two.alternatives, one.alternatives);
 }
 
 #[test]
