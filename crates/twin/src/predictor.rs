@@ -435,13 +435,12 @@ impl Predictor {
                 // Candidates not verified (verification stopped once they could no longer
                 // make the list) are left out.
                 prediction.candidates_tried = candidates.len();
-                let verified: Vec<(Candidate, Rollout)> =
-                    candidates.into_iter().zip(runs.into_iter().skip(2)).filter_map(|(c, r)| Some((c, r?))).collect();
-                let mut alts: Vec<Alternative> = verified
+                let mut alts: Vec<Alternative> = candidates
                     .into_iter()
+                    .zip(runs.into_iter().skip(2))
+                    .filter_map(|(c, r)| Some((c, r?)))
                     .map(|(c, r)| {
-                        let ok =
-                            self.verdict(&r, &PredictionSpec { clearance_m: c.clearance_m.clone(), ..spec.clone() }).0;
+                        let ok = self.verifies(spec, &c, &r);
                         let explanation = self.explain(spec, &c, &r);
                         Alternative {
                             clearance_m: c.clearance_m,
@@ -485,6 +484,17 @@ impl Predictor {
             .map(|(c, n)| if *n > 0.0 { ((n - c) / n).max(0.0) } else { 0.0 })
             .sum();
         clearance + (spec.speed_scale - speed_scale).max(0.0) / spec.speed_scale
+    }
+
+    /// The size of a candidate's relaxation, the answer's ranking key.
+    fn candidate_size(spec: &PredictionSpec, c: &Candidate) -> f64 {
+        Self::relaxation_size(spec, &c.clearance_m, c.speed_scale)
+    }
+
+    /// Whether candidate `c`'s rollout `r` verifies it: the verdict with its relaxed
+    /// clearances as the limits in force.
+    fn verifies(&self, spec: &PredictionSpec, c: &Candidate, r: &Rollout) -> bool {
+        self.verdict(r, &PredictionSpec { clearance_m: c.clearance_m.clone(), ..spec.clone() }).0
     }
 
     fn verdict(&self, r: &Rollout, spec: &PredictionSpec) -> (bool, Reason, String) {
@@ -628,13 +638,7 @@ impl Predictor {
         out.truncate(spec.max_alternatives.max(1) + 1);
         // Verified in the order of the answer's ranking, so that verification can stop as
         // soon as no candidate left could make the list (see `run_pipeline`).
-        out.sort_by(|a, b| {
-            Self::relaxation_size(spec, &a.clearance_m, a.speed_scale).total_cmp(&Self::relaxation_size(
-                spec,
-                &b.clearance_m,
-                b.speed_scale,
-            ))
-        });
+        out.sort_by(|a, b| Self::candidate_size(spec, a).total_cmp(&Self::candidate_size(spec, b)));
         out
     }
 
@@ -738,10 +742,8 @@ impl Predictor {
                     q.expanded = true;
                 }
                 if i >= n && !q.cancelled {
-                    let c = &q.jobs[i];
-                    let as_candidate = PredictionSpec { clearance_m: c.clearance_m.clone(), ..spec.clone() };
-                    if self.verdict(&r, &as_candidate).0 {
-                        let size = Self::relaxation_size(spec, &c.clearance_m, c.speed_scale);
+                    if self.verifies(spec, &q.jobs[i], &r) {
+                        let size = Self::candidate_size(spec, &q.jobs[i]);
                         q.verified_sizes.push(size);
                         q.verified_sizes.sort_by(f64::total_cmp);
                     }
@@ -749,10 +751,9 @@ impl Predictor {
                     // last one the answer keeps (strictly: a tie is decided by time):
                     // the rest cannot change the answer.
                     if let Some(&last_kept) = q.verified_sizes.get(spec.max_alternatives.saturating_sub(1))
-                        && q.verified_sizes.len() >= spec.max_alternatives
-                        && (n..q.jobs.len()).filter(|&j| j != i && q.results[j].is_none()).all(|j| {
-                            Self::relaxation_size(spec, &q.jobs[j].clearance_m, q.jobs[j].speed_scale) > last_kept
-                        })
+                        && (n..q.jobs.len())
+                            .filter(|&j| j != i && q.results[j].is_none())
+                            .all(|j| Self::candidate_size(spec, &q.jobs[j]) > last_kept)
                     {
                         q.cancelled = true;
                         stop.store(true, Ordering::Relaxed);
