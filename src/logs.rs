@@ -1,9 +1,10 @@
-//! `hrc log record|play|dump`: lcm-logger and lcm-logplayer of LCM 1.5.3, and a
+//! `hrc log record|play|dump|export`: lcm-logger and lcm-logplayer of LCM 1.5.3, a
 //! decoding summary of a log read by the project's own reader (`hrc_bus::log`, which
-//! checks every length; a log is also checked before lcm-logplayer reads it).
+//! checks every length; a log is also checked before lcm-logplayer reads it), and the
+//! log as MCAP (`hrc_replay::export`).
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use anyhow::{Context, bail};
@@ -39,9 +40,24 @@ pub enum LogCommand {
         /// The log file to read.
         file: PathBuf,
     },
+    /// Write FILE as an MCAP file that Foxglove opens: every project channel as JSON with
+    /// its JSON Schema, so that any field can be plotted by name.
+    ///
+    /// Streams the log (any length); a damaged or cut log gives every readable event, and
+    /// the damage is reported. Channels of other projects are counted and left out.
+    Export {
+        /// The log file to read.
+        file: PathBuf,
+        /// The MCAP file to write.
+        #[arg(long, value_name = "OUT.mcap")]
+        mcap: PathBuf,
+        /// Overwrite the MCAP file if it exists.
+        #[arg(long)]
+        force: bool,
+    },
 }
 
-pub fn run(lcm_url: Option<&str>, cmd: &LogCommand) -> anyhow::Result<()> {
+pub fn run(lcm_url: Option<&str>, cmd: &LogCommand, quiet: bool) -> anyhow::Result<()> {
     match cmd {
         LogCommand::Record { file, channel, force } => {
             let lcm = LcmInstall::locate()?;
@@ -93,7 +109,52 @@ pub fn run(lcm_url: Option<&str>, cmd: &LogCommand) -> anyhow::Result<()> {
             print!("{summary}");
             Ok(())
         }
+        LogCommand::Export { file, mcap, force } => export(file, mcap, *force, quiet),
     }
+}
+
+/// `hrc log export`: the log as MCAP, with a summary of what was written and skipped.
+fn export(file: &Path, out: &Path, force: bool, quiet: bool) -> anyhow::Result<()> {
+    if !file.is_file() {
+        bail!("{} does not exist", file.display());
+    }
+    if out.exists() && !force {
+        bail!("{} exists; give --force to overwrite it", out.display());
+    }
+    let started = std::time::Instant::now();
+    let size = std::fs::metadata(file).map(|m| m.len()).unwrap_or(0);
+    let mut bar = crate::progress::Progress::new(size.div_ceil(1 << 20).max(1), "MB", quiet);
+    let report = hrc_replay::export::export_mcap(file, out, &mut |done, _| bar.set(done >> 20, ""))
+        .with_context(|| format!("cannot export {}", file.display()))?;
+    bar.finish("exported");
+    let seconds = started.elapsed().as_secs_f64();
+    println!("{:<32} {:>10}", "channel", "messages");
+    for (channel, n) in &report.exported {
+        println!("{channel:<32} {n:>10}");
+    }
+    println!("{:<32} {:>10}", "total", report.exported_total());
+    for (channel, n) in &report.unknown_channels {
+        println!("left out: {n} events of {channel}, a channel of no project type");
+    }
+    for (channel, n) in &report.undecodable {
+        println!("left out: {n} events of {channel} that do not decode as its type");
+    }
+    if report.damaged_regions > 0 {
+        println!(
+            "damaged: {} stretches of the log, {} bytes, skipped; every readable event around them was used",
+            report.damaged_regions, report.bytes_skipped
+        );
+    }
+    println!(
+        "wrote {} ({:.1} MB from {:.1} MB of log, {} of {} events) in {seconds:.2} s, {:.1} MB/s",
+        out.display(),
+        report.mcap_bytes as f64 / 1e6,
+        report.log_bytes as f64 / 1e6,
+        report.exported_total(),
+        report.events,
+        report.log_bytes as f64 / 1e6 / seconds.max(1e-9),
+    );
+    Ok(())
 }
 
 /// Per-channel counts of a log, decoded with the project's types.

@@ -175,7 +175,7 @@ fn main() {
         Command::Say(args) => talk::say(g, &args),
         Command::Shell(args) => talk::shell(g, &args),
         Command::Spy(args) => spy::run(url, &args),
-        Command::Log(cmd) => logs::run(url, &cmd),
+        Command::Log(cmd) => logs::run(url, &cmd, g.quiet > g.verbose),
         Command::BusCheck(args) => buscheck::run(url, &args),
         Command::Predict(args) => predict::run(&args),
         Command::Fidelity(args) => fidelity::run(&args, g.quiet > g.verbose),

@@ -15,10 +15,12 @@ use std::time::Duration;
 
 use hrc_bus::Lcm;
 use hrc_msgs::codec::FillRng;
-use hrc_msgs::{Message, channels, conformance, hrc};
+use hrc_msgs::{Message, ToJson, channels, conformance, hrc};
 use util::{LcmPaths, python_peer};
 
-type Codec = (u64, fn(u64) -> Vec<u8>, fn(&[u8]) -> Vec<u8>);
+/// A type's fingerprint, its random instance of a seed encoded, its re-encoding of
+/// given bytes, and (for the JSON check) the JSON of those bytes and its JSON Schema.
+type Codec = (u64, fn(u64) -> Vec<u8>, fn(&[u8]) -> Vec<u8>, fn(&[u8]) -> String, &'static str);
 
 macro_rules! table {
     ($($path:path),* $(,)?) => {{
@@ -30,6 +32,8 @@ macro_rules! table {
                 |bytes| <$path as Message>::decode(bytes)
                     .unwrap_or_else(|e| panic!("{} does not decode Python's bytes: {e}", <$path as Message>::TYPE_NAME))
                     .encode().expect("decoded values re-encode"),
+                |bytes| <$path as Message>::decode(bytes).expect("our own bytes decode").to_json(),
+                <$path as ToJson>::JSON_SCHEMA,
             ));
         )*
         t
@@ -96,7 +100,7 @@ fn rust_encodings_equal_the_python_encoder_and_back() {
     let types = all_types();
     // Rust -> Python: Python decodes Rust's bytes and re-encodes them with its encoder.
     let mut input = String::new();
-    for (name, (_, fill, _)) in &types {
+    for (name, (_, fill, ..)) in &types {
         for seed in 0..25u64 {
             input.push_str(&format!("{name} {}\n", util::hex(&fill(seed * 7919 + name.len() as u64))));
         }
@@ -115,12 +119,44 @@ fn rust_encodings_equal_the_python_encoder_and_back() {
     for line in generated.lines() {
         let (name, h) = line.split_once(' ').expect("name hex");
         let bytes = util::unhex(h);
-        let (_, _, reencode) = types.get(name).unwrap_or_else(|| panic!("unknown type {name}"));
+        let (_, _, reencode, ..) = types.get(name).unwrap_or_else(|| panic!("unknown type {name}"));
         assert_eq!(reencode(&bytes), bytes, "{name}: Rust re-encodes Python's bytes differently");
         *per_type.entry(name.to_owned()).or_insert(0) += 1;
     }
     assert_eq!(per_type.len(), types.len());
     assert!(per_type.values().all(|&c| c == 25));
+}
+
+/// Every type's JSON form (what `hrc log export` writes into MCAP) against the official
+/// Python decoding of the same bytes, value for value, and valid under the type's JSON
+/// Schema as PyPI jsonschema reads it (draft 2020-12); random instances, including
+/// strings that need escaping and doubles from every exponent range.
+#[test]
+fn json_forms_equal_the_official_decoding_and_their_schemas() {
+    let paths = LcmPaths::get();
+    let types = all_types();
+    let mut input = String::new();
+    for (name, (_, _, _, _, schema)) in &types {
+        input.push_str(&format!("schema {name} {schema}\n"));
+    }
+    let mut count = 0;
+    for (name, (_, fill, _, json, _)) in &types {
+        for seed in 0..20u64 {
+            let bytes = fill(seed * 104_729 + name.len() as u64);
+            input.push_str(&format!("{name} {} {}\n", util::hex(&bytes), json(&bytes)));
+            count += 1;
+        }
+    }
+    // Python's own random instances too: every float and double bit pattern class.
+    let generated = python_peer(paths, &["generate", "10", "20261224", "hrc", "feas", "conf"], None);
+    for line in generated.lines() {
+        let (name, h) = line.split_once(' ').expect("name hex");
+        let (_, _, _, json, _) = types.get(name).unwrap_or_else(|| panic!("unknown type {name}"));
+        input.push_str(&format!("{name} {h} {}\n", json(&util::unhex(h))));
+        count += 1;
+    }
+    let out = python_peer(paths, &["json"], Some(&input));
+    assert_eq!(out.trim(), format!("ok {count}"), "the JSON forms disagree with the official decoding");
 }
 
 #[test]
@@ -291,7 +327,7 @@ fn lcm_spy_finds_and_decodes_every_project_type() {
     let mut args = Vec::new();
     let mut names = Vec::new();
     for (name, fp) in hrc::ALL_TYPES {
-        let (_, fill, _) = types[name];
+        let (_, fill, ..) = types[name];
         args.push(format!("{fp:016x}:{}", util::hex(&fill(3))));
         names.push(*name);
     }

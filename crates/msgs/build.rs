@@ -30,6 +30,7 @@ fn generate(dir: &Path, root: &str, out: &Path) {
         runtime: "crate::codec".into(),
         root: root.into(),
         fill_feature: Some("fill".into()),
+        json: Some("crate::json".into()),
     };
     std::fs::write(out, hrc_lcmgen::emit::emit_rust(&schema, &opts))
         .unwrap_or_else(|e| panic!("cannot write {}: {e}", out.display()));

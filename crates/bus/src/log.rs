@@ -111,12 +111,36 @@ impl std::error::Error for LogError {
 }
 
 /// Reads a log event by event; every length is checked before it is used.
+///
+/// By default the first damaged event ends the log with its error. A reader made by
+/// [`LogReader::salvaging`] goes on instead: it looks for the next sync word that starts
+/// a well-formed event header and reads on from there, so every readable event of a
+/// damaged or cut log is used; what it skipped is in [`LogReader::damage`].
 pub struct LogReader {
     path: PathBuf,
     file: BufReader<File>,
     offset: u64,
     len: u64,
     failed: bool,
+    salvage: bool,
+    damage: Damage,
+}
+
+/// What a salvaging [`LogReader`] skipped.
+#[derive(Debug, Default)]
+pub struct Damage {
+    /// Stretches of the file that held no readable event, each with the error that
+    /// started it.
+    pub regions: Vec<(u64, LogError)>,
+    /// Bytes skipped in all.
+    pub bytes_skipped: u64,
+}
+
+impl Damage {
+    /// Whether the whole file was read.
+    pub fn is_empty(&self) -> bool {
+        self.regions.is_empty()
+    }
 }
 
 impl std::fmt::Debug for LogReader {
@@ -131,7 +155,61 @@ impl LogReader {
         let io = |source| LogError::Io { path: path.to_owned(), source };
         let file = File::open(path).map_err(io)?;
         let len = file.metadata().map_err(io)?.len();
-        Ok(LogReader { path: path.to_owned(), file: BufReader::new(file), offset: 0, len, failed: false })
+        Ok(LogReader {
+            path: path.to_owned(),
+            file: BufReader::new(file),
+            offset: 0,
+            len,
+            failed: false,
+            salvage: false,
+            damage: Damage::default(),
+        })
+    }
+
+    /// Opens `path` to read every readable event, skipping damaged stretches.
+    pub fn salvaging(path: &Path) -> Result<LogReader, LogError> {
+        Ok(LogReader { salvage: true, ..LogReader::open(path)? })
+    }
+
+    /// What has been skipped so far (only a salvaging reader skips).
+    pub fn damage(&self) -> &Damage {
+        &self.damage
+    }
+
+    /// Bytes of the file read or skipped so far, and the file's length.
+    pub fn progress(&self) -> (u64, u64) {
+        (self.offset, self.len)
+    }
+
+    /// After a damaged event at `at`: the offset of the next sync word after it that
+    /// starts a well-formed header, or the end of the file. The reader is left there.
+    fn resync(&mut self, at: u64) -> Result<(), LogError> {
+        let io = |path: &Path, source| LogError::Io { path: path.to_owned(), source };
+        let mut pos = at + 1;
+        self.file.seek(SeekFrom::Start(pos)).map_err(|e| io(&self.path, e))?;
+        let mut window = 0u32;
+        let mut have = 0u32;
+        let mut byte = [0u8; 1];
+        loop {
+            if pos >= self.len {
+                self.offset = self.len;
+                return Ok(());
+            }
+            self.file.read_exact(&mut byte).map_err(|e| io(&self.path, e))?;
+            pos += 1;
+            window = (window << 8) | u32::from(byte[0]);
+            have += 1;
+            if have >= 4 && window == SYNC {
+                let start = pos - 4;
+                self.offset = start;
+                self.file.seek(SeekFrom::Start(start)).map_err(|e| io(&self.path, e))?;
+                if self.header().is_ok() {
+                    self.file.seek(SeekFrom::Start(start)).map_err(|e| io(&self.path, e))?;
+                    return Ok(());
+                }
+                self.file.seek(SeekFrom::Start(pos)).map_err(|e| io(&self.path, e))?;
+            }
+        }
     }
 
     /// The next event's header, checked: (event number, utime, channel length, data
@@ -167,14 +245,27 @@ impl LogReader {
         Ok(Some((number, utime, channel_len as usize, data_len as usize)))
     }
 
-    /// The next event, or `None` at the end of the log. After an error it gives none.
+    /// The next event, or `None` at the end of the log. After an error it gives none;
+    /// a salvaging reader gives no error but the I/O error of the file itself, and
+    /// records what it skipped.
     pub fn next_event(&mut self) -> Result<Option<LogEvent>, LogError> {
-        if self.failed {
-            return Ok(None);
+        loop {
+            if self.failed {
+                return Ok(None);
+            }
+            let at = self.offset;
+            match self.read_event() {
+                Err(e) if self.salvage && !matches!(e, LogError::Io { .. }) => {
+                    self.resync(at)?;
+                    self.damage.bytes_skipped += self.offset - at;
+                    self.damage.regions.push((at, e));
+                }
+                r => {
+                    self.failed = r.is_err();
+                    return r;
+                }
+            }
         }
-        let r = self.read_event();
-        self.failed = r.is_err();
-        r
     }
 
     fn read_event(&mut self) -> Result<Option<LogEvent>, LogError> {
@@ -306,6 +397,35 @@ mod tests {
             }
             let _ = std::fs::remove_file(p);
         }
+    }
+
+    #[test]
+    fn a_salvaging_reader_reads_every_readable_event_and_counts_the_rest() {
+        let a = event(b"A", b"xyz", 1, 3);
+        let b = event(b"HRC_MOCAP", b"12345", 9, 5);
+        // Good, garbage with a false sync word, a lying header, good, a cut event.
+        let mut bytes = a.clone();
+        bytes.extend_from_slice(b"\x00\x01garbage\xed\xa1\xda\x01more-garbage");
+        bytes.extend(event(b"A", b"xyz", 1, 0x7fff_fff0));
+        bytes.extend(b.clone());
+        bytes.extend_from_slice(&a[..20]);
+        let p = write("salvage", &bytes);
+        let mut r = LogReader::salvaging(&p).expect("open");
+        let mut channels = Vec::new();
+        while let Some(e) = r.next_event().expect("salvaging gives no error") {
+            channels.push(e.channel);
+        }
+        assert_eq!(channels, ["A", "HRC_MOCAP"]);
+        let d = r.damage();
+        assert_eq!(d.regions.len(), 2, "{:?}", d.regions);
+        assert!(matches!(d.regions[0].1, LogError::BadSync { offset: 32, .. }), "{:?}", d.regions);
+        assert!(matches!(d.regions[1].1, LogError::Truncated { left: 20, .. }), "{:?}", d.regions);
+        let between = bytes.len() - a.len() - b.len();
+        assert_eq!(d.bytes_skipped, between as u64);
+        assert_eq!(r.progress(), (bytes.len() as u64, bytes.len() as u64));
+        // The strict reader stops at the first damage.
+        assert_eq!(LogReader::open(&p).expect("open").filter(Result::is_ok).count(), 1);
+        let _ = std::fs::remove_file(p);
     }
 
     #[test]

@@ -8,7 +8,9 @@
 //! fails with a typed error when it disagrees with the `Vec`'s length, and `decode`
 //! checks every length against the bytes left before it allocates.
 //!
-//! With `Options::fill` the output also has `fill_random`, used by property tests.
+//! With `Options::fill` the output also has `fill_random`, used by property tests; with
+//! `Options::json`, an impl of the JSON runtime's `ToJson` (the struct's JSON Schema and a
+//! writer of the JSON form that schema describes).
 
 use std::fmt::Write as _;
 
@@ -24,6 +26,10 @@ pub struct Options {
     pub root: String,
     /// Emit `fill_random` constructors behind `#[cfg(feature = "<this>")]`, if set.
     pub fill_feature: Option<String>,
+    /// Path of the JSON runtime module (`ToJson` and its value writers); if set, every
+    /// struct implements `ToJson`: its JSON Schema ([`crate::json_schema`]) and
+    /// `write_json`.
+    pub json: Option<String>,
 }
 
 /// The Rust name of an LCM struct: `ur10e_state_t` → `Ur10eState`.
@@ -257,6 +263,33 @@ impl Gen<'_> {
         }
     }
 
+    /// Statements that append the JSON of `expr` (a reference) to `out`.
+    fn json_value(&self, out: &mut String, json: &str, expr: &str, ty: &TypeRef, dims: &[Dim], depth: usize) {
+        let ind = "        ".to_owned() + &"    ".repeat(depth);
+        match dims.split_first() {
+            None => {
+                let call = match ty {
+                    TypeRef::Primitive(Primitive::String) => format!("{json}::string(out, {expr})"),
+                    TypeRef::Primitive(Primitive::Boolean) => format!("{json}::boolean(out, *{expr})"),
+                    TypeRef::Primitive(Primitive::Float) => format!("{json}::float(out, *{expr})"),
+                    TypeRef::Primitive(Primitive::Double) => format!("{json}::double(out, *{expr})"),
+                    TypeRef::Primitive(_) => format!("{json}::integer(out, i64::from(*{expr}))"),
+                    TypeRef::Struct(_) => format!("{json}::ToJson::write_json({expr}, out)"),
+                };
+                let _ = writeln!(out, "{ind}{call};");
+            }
+            Some((_, rest)) => {
+                let (i, x) = (format!("i{depth}"), format!("x{depth}"));
+                let _ = writeln!(out, "{ind}out.push('[');");
+                let _ = writeln!(out, "{ind}for ({i}, {x}) in {expr}.iter().enumerate() {{");
+                let _ = writeln!(out, "{ind}    if {i} > 0 {{ out.push(','); }}");
+                self.json_value(out, json, &x, ty, rest, depth + 1);
+                let _ = writeln!(out, "{ind}}}");
+                let _ = writeln!(out, "{ind}out.push(']');");
+            }
+        }
+    }
+
     fn fill(&self, ty: &TypeRef, dims: &[Dim], is_len: bool) -> String {
         match dims.split_first() {
             None => match ty {
@@ -372,6 +405,22 @@ impl Gen<'_> {
             let _ = writeln!(out, "            {}: {},", field_ident(&m.name), self.default_expr(&m.ty, &m.dims));
         }
         out.push_str("        }\n    }\n}\n\n");
+
+        if let Some(json) = &self.opts.json {
+            let schema = crate::json_schema::json_schema(self.schema, &s.full_name());
+            let _ = writeln!(out, "impl {json}::ToJson for {name} {{");
+            let _ = writeln!(out, "    const JSON_SCHEMA: &'static str = {schema:?};");
+            out.push_str("    fn write_json(&self, out: &mut String) {\n");
+            for (i, m) in s.members.iter().enumerate() {
+                let key = format!("{}{}:", if i == 0 { "{" } else { "," }, crate::json_schema::quote(&m.name));
+                let _ = writeln!(out, "        out.push_str({key:?});");
+                self.json_value(out, json, &format!("(&self.{})", field_ident(&m.name)), &m.ty, &m.dims, 0);
+            }
+            if s.members.is_empty() {
+                out.push_str("        out.push('{');\n");
+            }
+            out.push_str("        out.push('}');\n    }\n}\n\n");
+        }
 
         let _ = writeln!(out, "impl {rt}::Message for {name} {{");
         let _ = writeln!(out, "    const FINGERPRINT: u64 = {fp:#018x};");

@@ -3,7 +3,8 @@
 //! `lcm-gen` (the official generator) has no Rust back end, and the existing Rust
 //! generators compute wrong fingerprints for nested structs (see ARCHITECTURE.md). This
 //! crate parses `.lcm` files ([`parse`]), computes the same fingerprints as `lcm-gen`
-//! ([`fingerprint`]), and emits plain Rust structs with `encode`/`decode` ([`emit`]).
+//! ([`fingerprint`]), and emits plain Rust structs with `encode`/`decode` ([`emit`]),
+//! optionally with their JSON form and its JSON Schema ([`json_schema`]).
 //!
 //! The generated code relies on a small runtime (`Reader`, `Writer`, `Message`,
 //! `DecodeError`, `EncodeError`) whose path is given to [`emit::Options`]; in this
@@ -18,6 +19,7 @@
 pub mod ast;
 pub mod emit;
 pub mod fingerprint;
+pub mod json_schema;
 pub mod parse;
 
 pub use ast::{Constant, Dim, Member, Primitive, Schema, Struct, TypeRef};

@@ -4,6 +4,7 @@
 //! - [`hrc`]: the message types (one module per LCM package);
 //! - [`channels`]: the channel each type travels on;
 //! - [`codec`]: the wire format and the [`Message`] trait (`encode`, `decode`);
+//! - [`json`]: every type as JSON, with its JSON Schema ([`ToJson`]);
 //! - [`AnyMessage`]: decoding by channel name, for tools that see every channel.
 //!
 //! ```
@@ -14,8 +15,10 @@
 //! ```
 
 pub mod codec;
+pub mod json;
 
 pub use codec::{DecodeError, EncodeError, Message};
+pub use json::ToJson;
 
 #[allow(clippy::all, clippy::pedantic, unused_parens, unused_braces)]
 mod generated {
@@ -125,6 +128,20 @@ macro_rules! any_message {
             pub fn channel(&self) -> &'static str {
                 match self {
                     $(AnyMessage::$variant(_) => channels::$chan,)*
+                }
+            }
+
+            /// The LCM type name and JSON Schema of this message's type.
+            pub fn type_json_schema(&self) -> (&'static str, &'static str) {
+                match self {
+                    $(AnyMessage::$variant(_) => (<hrc::$ty as Message>::TYPE_NAME, <hrc::$ty as ToJson>::JSON_SCHEMA),)*
+                }
+            }
+
+            /// Appends the message's JSON form ([`ToJson`]) to `out`.
+            pub fn write_json(&self, out: &mut String) {
+                match self {
+                    $(AnyMessage::$variant(m) => m.write_json(out),)*
                 }
             }
 

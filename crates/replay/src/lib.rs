@@ -1,0 +1,11 @@
+//! Offline work on recorded runs: the cell's LCM logs (what `hrc log record` or any
+//! `lcm-logger` writes) read back after the fact.
+//!
+//! - [`export`]: a log as an MCAP file with a JSON Schema per channel, for Foxglove and
+//!   any MCAP reader.
+//!
+//! Logs are streamed event by event through `hrc_bus::log::LogReader` in its salvaging
+//! mode, never loaded whole: a damaged or cut log gives every event that can be read, and
+//! what was skipped is counted in the report.
+
+pub mod export;
