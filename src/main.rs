@@ -12,13 +12,15 @@
 //! - `experiment`: `hrc experiment`, the paper's comparative experiment in the twin;
 //! - `anova`: `hrc anova`, single-factor ANOVA from samples or group summaries;
 //! - `spy`: `hrc spy`, lcm-spy with the project's types;
-//! - `logs`: `hrc log record|play|dump`;
+//! - `logs`: `hrc log record|play|dump|export`;
 //! - `buscheck`: `hrc bus-check`, latency and loss of the two fast streams;
 //! - `nodes`: `hrc controller` and `hrc sim`, and loading the configuration, the job and
 //!   the scene;
 //! - `reach`: `hrc reach`, the control layer end to end on one position task;
 //! - `predict`: `hrc predict` (the prediction module offline) and `hrc twin`;
 //! - `fidelity`: `hrc fidelity`, how well the twin predicts the simulated robot;
+//! - `validate`: `hrc validate`, every motion of a recorded run predicted again and
+//!   compared with the log;
 //! - `bridge`: `hrc bridge ur` and `hrc bridge natnet`, the hardware bridges;
 //! - `shellinfo`: `hrc completions` and `hrc man`, and `hrc setup` when it reaches the
 //!   engine (it hands it to the launcher);
@@ -49,6 +51,7 @@ mod spy;
 mod status;
 mod talk;
 mod up;
+mod validate;
 mod voice;
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
@@ -116,6 +119,10 @@ enum Command {
     /// and executed by the live controller on a mismatched plant; verdict agreement and
     /// errors of completion time and clearance.
     Fidelity(fidelity::FidelityArgs),
+    /// Validate the twin against a recorded run: every motion episode of an LCM log
+    /// predicted again from the logged state at its start and compared with what the log
+    /// shows happened (reached and when, clearances, final error, tool-path RMS).
+    Validate(validate::ValidateArgs),
     /// Run the twin node: kept in sync from the bus, answers prediction requests.
     Twin(predict::TwinArgs),
     /// Move the simulated UR10e to a goal with the live controller, both on one bus (the
@@ -179,6 +186,7 @@ fn main() {
         Command::BusCheck(args) => buscheck::run(url, &args),
         Command::Predict(args) => predict::run(&args),
         Command::Fidelity(args) => fidelity::run(&args, g.quiet > g.verbose),
+        Command::Validate(args) => validate::run(&args, g.quiet > g.verbose),
         Command::Twin(args) => predict::run_twin_node(g, &args),
         Command::Reach(args) => reach::run(g, &args),
         Command::Controller(args) => nodes::run_controller(g, &args),

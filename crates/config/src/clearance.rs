@@ -35,6 +35,12 @@ impl Clearances {
             out.push(d);
         }
     }
+
+    /// The tool centre point of the joint positions of the last [`Clearances::distances`],
+    /// world frame, m.
+    pub fn tcp_world_m(&self) -> [f64; 3] {
+        self.kin.tcp_world.into()
+    }
 }
 
 #[cfg(test)]

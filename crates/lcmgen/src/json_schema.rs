@@ -183,7 +183,10 @@ mod tests {
             ),
             "{text}"
         );
-        assert!(text.contains("\"required\":[\"n\",\"poses\",\"name\",\"raw\"],\"additionalProperties\":false"), "{text}");
+        assert!(
+            text.contains("\"required\":[\"n\",\"poses\",\"name\",\"raw\"],\"additionalProperties\":false"),
+            "{text}"
+        );
         assert!(!text.contains("$defs"), "nothing recursive, nothing referenced: {text}");
     }
 

@@ -1,6 +1,8 @@
 //! Offline work on recorded runs: the cell's LCM logs (what `hrc log record` or any
 //! `lcm-logger` writes) read back after the fact.
 //!
+//! - [`validate`]: every motion episode of a log predicted again in the twin from the
+//!   logged snapshot at its start, and compared with what the log shows happened;
 //! - [`export`]: a log as an MCAP file with a JSON Schema per channel, for Foxglove and
 //!   any MCAP reader.
 //!
@@ -9,3 +11,4 @@
 //! what was skipped is counted in the report.
 
 pub mod export;
+pub mod validate;

@@ -174,6 +174,35 @@ pub struct Prediction {
     pub work: Work,
 }
 
+/// One control period of a traced rollout ([`Predictor::trace`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TracePoint {
+    /// Time since the snapshot, s.
+    pub t_s: f64,
+    /// Tool centre point, world frame, m.
+    pub tcp_m: [f64; 3],
+    /// Distance from the goal, m.
+    pub goal_error_m: f64,
+    /// Smallest arm–object surface distance over the configured objects, m (∞ without
+    /// objects).
+    pub object_distance_m: f64,
+    /// Arm–operator surface distance, m.
+    pub operator_distance_m: f64,
+}
+
+/// The nominal rollout alone with its path: what a recorded run is compared with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Traced {
+    /// The task works as asked (the verdict of [`Predictor::predict`]).
+    pub feasible: bool,
+    /// Why not.
+    pub reason: Reason,
+    /// The rollout.
+    pub rollout: Rollout,
+    /// Every control period of it, from the snapshot on.
+    pub points: Vec<TracePoint>,
+}
+
 /// The work of one phase of an answer.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PhaseWork {
@@ -348,6 +377,11 @@ impl Predictor {
         &self.cfg
     }
 
+    /// The robot model the rollouts' controller uses.
+    pub fn robot_model(&self) -> &RobotModel {
+        self.template.model()
+    }
+
     /// The world position of a site of the scene (pick and place locations).
     pub fn site_position(&self, name: &str) -> Option<[f64; 3]> {
         let id = self.twin.model.name_to_id(MjtObjBase::mjOBJ_SITE, name)?;
@@ -473,6 +507,21 @@ impl Predictor {
         }
         prediction.wall_time_ms = start.elapsed().as_secs_f64() * 1e3;
         Ok(prediction)
+    }
+
+    /// The nominal rollout of `spec` from `snap` with the tool path and distances of every
+    /// control period, on the calling thread; the same rollout and verdict as
+    /// [`Predictor::predict`]'s nominal one (no relaxed search, no alternatives).
+    pub fn trace(&self, snap: &Snapshot, spec: &PredictionSpec) -> Result<Traced, PredictError> {
+        self.validate(snap, spec)?;
+        let nominal =
+            Candidate { clearance_m: spec.clearance_m.clone(), speed_scale: spec.speed_scale, relax: Relaxation::Off };
+        let mut points = Vec::with_capacity((spec.horizon_s / self.cfg.cbf.dt_s).round() as usize + 1);
+        let rollout = Worker::new(self)
+            .rollout(self, snap, spec, &nominal, None, Some(&mut points))
+            .unwrap_or_else(|_| unreachable!("a rollout without a stop flag runs to its end"));
+        let (feasible, reason, _) = self.verdict(&rollout, spec);
+        Ok(Traced { feasible, reason, rollout, points })
     }
 
     /// Relative size of a relaxation: clearance given up (fraction of nominal, summed) plus
@@ -714,7 +763,7 @@ impl Predictor {
                 };
                 let started = Instant::now();
                 // The nominal rollout is never stopped: it is what decides.
-                let r = w.rollout(self, snap, spec, &job, (i > 0).then_some(&stop));
+                let r = w.rollout(self, snap, spec, &job, (i > 0).then_some(&stop), None);
                 let busy_ms = started.elapsed().as_secs_f64() * 1e3;
                 let mut q = lock();
                 let phase = match i {
@@ -884,6 +933,7 @@ impl<'m> Worker<'m> {
 
     /// One closed-loop rollout of candidate `c`; the periods simulated, as an error, when
     /// `stop` was set before it ended (checked every [`CANCEL_CHECK_PERIODS`] periods).
+    /// With `trace`, every period is appended to it.
     fn rollout(
         &mut self,
         p: &'m Predictor,
@@ -891,6 +941,7 @@ impl<'m> Worker<'m> {
         spec: &PredictionSpec,
         c: &Candidate,
         stop: Option<&std::sync::atomic::AtomicBool>,
+        mut trace: Option<&mut Vec<TracePoint>>,
     ) -> Result<Rollout, usize> {
         let twin = &p.twin;
         let cfg = &p.cfg;
@@ -963,6 +1014,7 @@ impl<'m> Worker<'m> {
                 r.qp_failures += 1;
             }
             r.final_distance_m.fill(f64::INFINITY);
+            let mut operator_m = f64::INFINITY;
             for row in self.ctl.rows() {
                 match row.kind {
                     RowKind::Obstacle if row.body >= 1 => {
@@ -970,9 +1022,19 @@ impl<'m> Worker<'m> {
                         r.min_distance_m[j] = r.min_distance_m[j].min(row.distance_m);
                         r.final_distance_m[j] = r.final_distance_m[j].min(row.distance_m);
                     }
-                    RowKind::Operator => r.min_operator_distance_m = r.min_operator_distance_m.min(row.distance_m),
+                    RowKind::Operator => operator_m = operator_m.min(row.distance_m),
                     _ => {}
                 }
+            }
+            r.min_operator_distance_m = r.min_operator_distance_m.min(operator_m);
+            if let Some(points) = trace.as_deref_mut() {
+                points.push(TracePoint {
+                    t_s: t,
+                    tcp_m: self.ctl.kinematics().tcp_world.into(),
+                    goal_error_m: out.task_error_m,
+                    object_distance_m: r.final_distance_m.iter().copied().fold(f64::INFINITY, f64::min),
+                    operator_distance_m: operator_m,
+                });
             }
             if k == 0 {
                 r.start_distance_m.clone_from(&r.final_distance_m);

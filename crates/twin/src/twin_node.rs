@@ -154,6 +154,11 @@ impl TwinSync {
         None
     }
 
+    /// The tracked bodies (the operator first, then the configured objects).
+    pub fn bodies(&self) -> &[BodyTracker] {
+        &self.bodies
+    }
+
     /// A copy of the synchronised state to predict from.
     pub fn snapshot(&self) -> Snapshot {
         Snapshot {

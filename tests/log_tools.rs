@@ -1,7 +1,8 @@
-//! `hrc log export --mcap`: a run recorded by the official lcm-logger, exported, and read
-//! back by independent readers (PyPI mcap for the file, the official LCM EventLog and
-//! Python types for the log it came from, PyPI jsonschema for every message against its
-//! channel's schema); a damaged log, a log of another project and an existing output.
+//! The commands that read recorded runs, on a run recorded by the official lcm-logger:
+//! `hrc log export --mcap`, read back by independent readers (PyPI mcap for the file, the
+//! official LCM EventLog and Python types for the log it came from, PyPI jsonschema for
+//! every message against its channel's schema), and `hrc validate` (its JSON and CSV);
+//! a damaged log, a log of another project, an existing output.
 
 mod util;
 
@@ -21,10 +22,11 @@ fn text(b: &[u8]) -> String {
 
 /// A real run on its own bus, recorded by lcm-logger: the simulated UR10e, the live
 /// controller and the mocap (`hrc reach`).
-fn record_a_reach(dir: &Path) -> PathBuf {
+/// Each test records on a port of its own.
+fn record_a_reach(dir: &Path, port: u16) -> PathBuf {
     let paths = LcmPaths::get();
     let log = dir.join("reach.lcmlog");
-    let url = "udpm://239.255.76.67:17694?ttl=0";
+    let url = &format!("udpm://239.255.76.67:{port}?ttl=0");
     let mut logger = Command::new(paths.install.lcm_logger())
         .arg(format!("--lcm-url={url}"))
         .arg("--flush-interval=10")
@@ -67,7 +69,7 @@ fn total_line(stdout: &str) -> u64 {
 #[test]
 fn a_recorded_run_exports_to_mcap_that_independent_readers_read_field_for_field() {
     let dir = util::tempdir("export");
-    let log = record_a_reach(&dir);
+    let log = record_a_reach(&dir, 17694);
     let project_events = events(&log).iter().filter(|(_, c)| c.starts_with("HRC_")).count();
     assert!(project_events > 3000, "a 2 s reach at 500 Hz: {project_events} events");
     let mcap = dir.join("reach.mcap");
@@ -136,5 +138,96 @@ fn a_log_of_another_project_is_refused_with_the_channels_it_has() {
     let missing = hrc(&["log", "export", &dir.join("none.lcmlog").display().to_string(), "--mcap", "x.mcap"]);
     assert_eq!(missing.status.code(), Some(1));
     assert!(text(&missing.stderr).contains("does not exist"), "{}", text(&missing.stderr));
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn validate_prints_the_episodes_as_json_and_writes_their_series() {
+    let dir = util::tempdir("validate");
+    let log = record_a_reach(&dir, 17695);
+    let out_dir = dir.join("series");
+    let out = hrc(&["validate", &log.display().to_string(), "--json", "--out", &out_dir.display().to_string()]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let episodes = v["episodes"].as_array().expect("episodes");
+    assert_eq!(episodes.len(), 1, "{v}");
+    let e = &episodes[0];
+    assert_eq!(e["task_id"], 1);
+    assert!(e["start_utime"].as_i64().is_some_and(|t| t > 1_700_000_000_000_000), "{e}");
+    for side in ["predicted", "actual"] {
+        assert_eq!(e[side]["reached"], true, "{e}");
+        for field in ["time_to_goal_s", "min_clearance_m", "final_error_m"] {
+            assert!(e[side][field].as_f64().is_some(), "{side}.{field}: {e}");
+        }
+    }
+    // The simulated robot is the twin's own model here: the same motion.
+    let (p, a) = (e["predicted"]["time_to_goal_s"].as_f64(), e["actual"]["time_to_goal_s"].as_f64());
+    assert!((p.expect("predicted") - a.expect("actual")).abs() < 0.02, "{e}");
+    assert!(e["tcp_rms_error_m"].as_f64().is_some_and(|r| r < 0.002), "{e}");
+    assert_eq!(e["agree"], true);
+    assert_eq!(v["agreement"], serde_json::json!({"matched": 1, "total": 1}));
+    let csv = std::fs::read_to_string(out_dir.join("episode-001-task-1.csv")).expect("the episode's series");
+    let mut lines = csv.lines();
+    assert!(lines.next().is_some_and(|h| h.starts_with("t_s,predicted_goal_error_m,actual_goal_error_m")), "{csv}");
+    assert!(lines.count() > 1000, "one row per recorded state of the 2 s motion");
+
+    // Another project's log: the message says what is missing and what is there.
+    let other = dir.join("other.lcmlog");
+    let mut bytes = Vec::new();
+    bytes.extend_from_slice(&0xEDA1_DA01u32.to_be_bytes());
+    bytes.extend_from_slice(&0i64.to_be_bytes());
+    bytes.extend_from_slice(&1_798_000_000_000_000i64.to_be_bytes());
+    bytes.extend_from_slice(&4i32.to_be_bytes());
+    bytes.extend_from_slice(&4i32.to_be_bytes());
+    bytes.extend_from_slice(b"POSEdata");
+    std::fs::write(&other, bytes).expect("write");
+    let out = hrc(&["validate", &other.display().to_string()]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = text(&out.stderr);
+    assert!(stderr.contains("has no robot state (HRC_UR10E_STATE), no mocap (HRC_MOCAP), no tasks"), "{stderr}");
+    assert!(stderr.contains("1 × POSE"), "{stderr}");
+    let out = hrc(&["validate", &log.display().to_string(), "--horizon", "90"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(text(&out.stderr).contains("the horizon must be in (0, 60] s, got 90"), "{}", text(&out.stderr));
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// `tests/data/reach.lcmlog` guards the log format: recorded by the project's own tools
+/// (`hrc log record --channel 'HRC_(UR10E_STATE|JOINT_VELOCITY_COMMAND|MOCAP|ACTIVE_TASK|NODE_STATUS)'`
+/// during `hrc reach --goal=-0.493,-0.19,0.475`, a 2 cm move of the simulated UR10e), it
+/// must keep decoding to the same counts, validating to the same motion and exporting.
+#[test]
+fn the_shipped_log_decodes_validates_and_exports_as_when_it_was_recorded() {
+    let log = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/reach.lcmlog");
+    let dump = hrc(&["log", "dump", &log.display().to_string()]);
+    assert!(dump.status.success(), "{}", text(&dump.stderr));
+    let counts: Vec<Vec<String>> =
+        text(&dump.stdout).lines().skip(1).map(|l| l.split_whitespace().map(str::to_owned).collect()).collect();
+    let want = [
+        ["HRC_ACTIVE_TASK", "2", "0"],
+        ["HRC_JOINT_VELOCITY_COMMAND", "338", "0"],
+        ["HRC_MOCAP", "81", "0"],
+        ["HRC_NODE_STATUS", "8", "0"],
+        ["HRC_UR10E_STATE", "338", "0"],
+        ["total", "767", "0"],
+    ];
+    assert_eq!(counts, want.map(|r| r.map(str::to_owned).to_vec()).to_vec());
+
+    let out = hrc(&["validate", &log.display().to_string(), "--json"]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let e = &v["episodes"][0];
+    assert_eq!(v["episodes"].as_array().map(Vec::len), Some(1));
+    assert_eq!(e["actual"]["time_to_goal_s"], 0.672, "{e}");
+    assert!((e["predicted"]["time_to_goal_s"].as_f64().expect("predicted") - 0.672).abs() < 0.01, "{e}");
+    assert_eq!(v["agreement"], serde_json::json!({"matched": 1, "total": 1}));
+
+    let dir = util::tempdir("shipped");
+    let mcap = dir.join("reach.mcap");
+    let out = hrc(&["log", "export", &log.display().to_string(), "--mcap", &mcap.display().to_string()]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let verdict =
+        python_peer(LcmPaths::get(), &["mcap", &log.display().to_string(), &mcap.display().to_string()], None);
+    assert_eq!(verdict.trim(), "ok 767");
     let _ = std::fs::remove_dir_all(dir);
 }

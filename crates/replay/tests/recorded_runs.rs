@@ -1,0 +1,205 @@
+//! `hrc validate` on runs this test records itself: the live controller drives a MuJoCo
+//! plant with a known mismatch (command latency, heavier links, more joint damping)
+//! through a set of position tasks on a udpm bus while the official `lcm-logger`
+//! records; the validator must read back from the log what the plant did (checked
+//! against the plant's own tool position, which the log never sees), and the ideal twin
+//! must be seen to mistime the mismatched motions, not the ideal ones.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::Duration;
+
+use hrc_bus::Lcm;
+use hrc_cell::harness::Composition;
+use hrc_cell::nodes::{Sim, sim_config};
+use hrc_config::{CellConfig, Clock, HOME_Q_RAD, ur10e_model};
+use hrc_msgs::{channels, hrc};
+use hrc_node::{NodeContext, NodeKind, Shutdown};
+use hrc_replay::validate::{Episode, Settings, validate_log};
+use hrc_sim::Pace;
+use hrc_twin::predictor::Predictor;
+use hrc_twin::{Plant, PlantConfig, Scene};
+
+const GOALS: [[f64; 3]; 3] = [[-0.5, -0.3, 0.3], [-0.6, -0.4, 0.15], [-0.49, -0.2, 0.46]];
+const TOLERANCE_M: f64 = 0.01;
+
+/// What the plant did for each task: when its tool came within tolerance, s after the
+/// task was published (simulated time).
+#[derive(Debug, Default)]
+struct Truth {
+    reached_s: Vec<f64>,
+}
+
+fn tempdir(tag: &str) -> PathBuf {
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
+    let p = std::env::temp_dir().join(format!("hrc-replay-{tag}-{}-{nanos}", std::process::id()));
+    std::fs::create_dir_all(&p).expect("temp dir");
+    p
+}
+
+/// Runs the tasks of `GOALS` one after the other on `plant` (each published once the
+/// previous one is reached and held for 0.2 s) while lcm-logger records `port`.
+fn record(dir: &Path, port: u16, plant_cfg: PlantConfig) -> (PathBuf, Truth) {
+    let url = format!("udpm://239.255.76.67:{port}?ttl=0");
+    let log = dir.join("run.lcmlog");
+    let install = hrc_native::LcmInstall::locate().expect("LCM provisioned by the build");
+    let mut logger = Command::new(install.lcm_logger())
+        .arg(format!("--lcm-url={url}"))
+        .arg("--flush-interval=10")
+        .arg("--force")
+        .arg(&log)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start lcm-logger");
+    std::thread::sleep(Duration::from_millis(500));
+
+    let cfg = CellConfig::default_cell().expect("the shipped cell");
+    let lcm = Lcm::new(Some(&url)).expect("udpm");
+    let shutdown = Shutdown::new();
+    let publisher = NodeContext::new(&lcm, NodeKind::Voice, &shutdown, None);
+    let plant = Plant::from_scene(&Scene::Shipped, plant_cfg, HOME_Q_RAD).expect("plant");
+    let truth = Arc::new(Mutex::new(Truth::default()));
+    let mut sim = Sim::new(plant, sim_config(Pace::Lockstep, Some(60.0)));
+    let (seen, stop) = (truth.clone(), shutdown.clone());
+    // (task index, simulated time it was published, time it was reached)
+    let mut at: (usize, f64, Option<f64>) = (0, 0.0, None);
+    let tasks: Vec<hrc::ActiveTask> = GOALS
+        .iter()
+        .enumerate()
+        .map(|(i, g)| hrc::ActiveTask {
+            label: format!("goal {}", i + 1),
+            ..hrc_control::position_task(i as i64 + 1, *g, TOLERANCE_M, 1.0)
+        })
+        .collect();
+    sim.hook = Some(Box::new(move |p: &mut Plant| {
+        let (i, started, reached) = &mut at;
+        if *i >= tasks.len() {
+            return;
+        }
+        // Published every period until the next: a lost datagram cannot lose a task.
+        let _ = publisher.publish(channels::ACTIVE_TASK, &tasks[*i]);
+        let tcp = p.tcp_world();
+        let g = GOALS[*i];
+        let err = ((tcp[0] - g[0]).powi(2) + (tcp[1] - g[1]).powi(2) + (tcp[2] - g[2]).powi(2)).sqrt();
+        if reached.is_none() && err <= TOLERANCE_M {
+            *reached = Some(p.time_s());
+            seen.lock().unwrap_or_else(PoisonError::into_inner).reached_s.push(p.time_s() - *started);
+        }
+        if reached.is_some_and(|r| p.time_s() > r + 0.2) {
+            *i += 1;
+            *started = p.time_s();
+            *reached = None;
+            if *i == tasks.len() {
+                stop.set();
+            }
+        }
+    }));
+    let mut c = Composition::new(None);
+    c.add(hrc_cell::cell::controller(&cfg, hrc_config::SolverChoice::ActiveSet, Clock::Wall).expect("controller"));
+    c.add(sim);
+    c.run(&lcm, &shutdown).expect("the run");
+    std::thread::sleep(Duration::from_millis(400));
+    let _ = Command::new("kill").arg("-INT").arg(logger.id().to_string()).status();
+    let _ = logger.wait();
+    let truth = std::mem::take(&mut *truth.lock().unwrap_or_else(PoisonError::into_inner));
+    assert_eq!(truth.reached_s.len(), GOALS.len(), "the plant reached every goal: {truth:?}");
+    (log, truth)
+}
+
+fn twin() -> Predictor {
+    let cfg = CellConfig::default_cell().expect("the shipped cell");
+    Predictor::new(&Scene::Shipped, cfg, ur10e_model().expect("urdf"), 1, hrc_config::SolverChoice::ActiveSet)
+        .expect("predictor")
+}
+
+#[test]
+fn validation_reads_back_what_a_mismatched_plant_did_and_sees_the_twin_predict_early() {
+    let dir = tempdir("mismatch");
+    let mismatch =
+        PlantConfig { latency_s: 0.04, mass_scale: 1.3, damping_scale: 3.0, seed: 7, ..PlantConfig::ideal() };
+    let (log, truth) = record(&dir, 17711, mismatch);
+    let twin = twin();
+    let mut seen: Vec<Episode> = Vec::new();
+    let report = validate_log(&log, &twin, Settings { horizon_s: 10.0 }, &mut |e| seen.push(e.clone()), &mut |_, _| {})
+        .expect("validates");
+    assert_eq!(report.episodes.len(), GOALS.len(), "{report:#?}");
+    assert_eq!(report.damaged_regions, 0);
+    assert_eq!(report.agreement(), (GOALS.len(), GOALS.len()), "every goal reached, as predicted");
+    for ((e, truth_s), goal) in seen.iter().zip(&truth.reached_s).zip(GOALS) {
+        assert_eq!(e.goal_m, goal);
+        let predicted = e.predicted.as_ref().expect("the twin predicts every episode");
+        let actual_s = e.actual.time_to_goal_s.expect("reached");
+        // What the log shows is what the plant did: the validator's reach time, from the
+        // logged joint positions, is the plant's own within a few control periods.
+        assert!((actual_s - truth_s).abs() <= 0.012, "task {}: log {actual_s:.3} s, plant {truth_s:.3} s", e.task_id);
+        assert!(e.actual.final_error_m <= TOLERANCE_M);
+        assert!(e.actual.min_operator_distance_m > 0.25 && e.actual.min_clearance_m > 0.2, "{e:?}");
+        // The ideal twin does not know the latency, the masses and the damping: its
+        // timing is off by more than on the ideal plant below, and its tool path
+        // strays from the recorded one by millimetres.
+        let p_s = predicted.time_to_goal_s.expect("predicted reached");
+        let rms = e.tcp_rms_error_m.expect("paths compared");
+        assert!((p_s - actual_s).abs() > 0.03, "task {}: predicted {p_s:.3} s, recorded {actual_s:.3} s", e.task_id);
+        assert!(rms > 0.001 && rms < 0.1, "task {}: tool-path RMS {rms} m", e.task_id);
+        assert!(e.actual_path.len() > 100 && !e.predicted_path.is_empty());
+    }
+    // The paths are handed out and not kept in the report.
+    assert!(report.episodes.iter().all(|e| e.actual_path.is_empty() && e.predicted_path.is_empty()));
+
+    // The same run on an ideal plant: the twin's timing is the plant's.
+    let (ideal_log, ideal_truth) = record(&dir, 17712, PlantConfig::ideal());
+    let mut ideal = Vec::new();
+    validate_log(&ideal_log, &twin, Settings { horizon_s: 10.0 }, &mut |e| ideal.push(e.clone()), &mut |_, _| {})
+        .expect("validates");
+    assert_eq!(ideal.len(), GOALS.len());
+    for (e, truth_s) in ideal.iter().zip(&ideal_truth.reached_s) {
+        let p_s = e.predicted.as_ref().expect("predicted").time_to_goal_s.expect("reached");
+        let a_s = e.actual.time_to_goal_s.expect("reached");
+        assert!((a_s - truth_s).abs() <= 0.012, "ideal plant: log {a_s} s, plant {truth_s} s");
+        assert!((p_s - a_s).abs() <= 0.02, "ideal plant: predicted {p_s} s, recorded {a_s} s");
+        assert!(e.tcp_rms_error_m.expect("compared") < 0.002, "{e:?}");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_log_without_mocap_or_tasks_names_what_is_missing_and_a_cut_log_is_salvaged() {
+    let dir = tempdir("missing");
+    let (log, _) = record(&dir, 17713, PlantConfig::ideal());
+    let twin = twin();
+    // Only the states: copy the log's state events into a new file.
+    let bytes = std::fs::read(&log).expect("log");
+    let (mut only_states, mut at) = (Vec::new(), 0);
+    let mut last_event_at = 0;
+    while at + 28 <= bytes.len() {
+        let len = |i: usize| u32::from_be_bytes(bytes[at + i..at + i + 4].try_into().expect("4 bytes")) as usize;
+        let end = at + 28 + len(20) + len(24);
+        if &bytes[at + 28..at + 28 + len(20)] == channels::UR10E_STATE.as_bytes() {
+            only_states.extend_from_slice(&bytes[at..end]);
+        }
+        last_event_at = at;
+        at = end;
+    }
+    let states_log = dir.join("states.lcmlog");
+    std::fs::write(&states_log, &only_states).expect("write");
+    let err = validate_log(&states_log, &twin, Settings { horizon_s: 10.0 }, &mut |_| {}, &mut |_, _| {})
+        .expect_err("nothing to validate");
+    let text = err.to_string();
+    assert!(text.contains("has no mocap (HRC_MOCAP), no tasks (HRC_ACTIVE_TASK)"), "{text}");
+    assert!(text.contains("× HRC_UR10E_STATE"), "{text}");
+
+    // The log cut in its last event: every episode is still there.
+    let cut = dir.join("cut.lcmlog");
+    std::fs::write(&cut, &bytes[..last_event_at + 31]).expect("write");
+    let report =
+        validate_log(&cut, &twin, Settings { horizon_s: 10.0 }, &mut |_| {}, &mut |_, _| {}).expect("salvaged");
+    assert_eq!(report.episodes.len(), GOALS.len());
+    assert_eq!(report.damaged_regions, 1);
+    assert_eq!(report.agreement(), (GOALS.len(), GOALS.len()));
+    // A horizon the predictor does not take is refused before anything is read.
+    let err = validate_log(&cut, &twin, Settings { horizon_s: 0.0 }, &mut |_| {}, &mut |_, _| {}).expect_err("horizon");
+    assert!(err.to_string().contains("the horizon must be in (0, 60] s, got 0"), "{err}");
+    let _ = std::fs::remove_dir_all(dir);
+}
