@@ -212,20 +212,10 @@ fn rust_and_python_publish_to_each_other_over_udpm() {
 
 #[test]
 fn lcm_logger_log_reads_back_through_the_rust_bus_and_replays() {
-    let paths = LcmPaths::get();
     let dir = util::tempdir("logger");
     let log = dir.join("run.lcmlog");
     let url = "udpm://239.255.76.67:17682?ttl=0";
-    let mut logger = Command::new(paths.install.lcm_logger())
-        .arg(format!("--lcm-url={url}"))
-        .arg("--flush-interval=10")
-        .arg("--force")
-        .arg(&log)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start lcm-logger");
-    std::thread::sleep(Duration::from_millis(500));
+    let mut logger = util::start_logger(url, &log);
     let lcm = Lcm::new(Some(url)).expect("udpm");
     let mut rng = FillRng::new(11);
     let mut states = Vec::new();

@@ -7,7 +7,7 @@
 mod util;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Output};
 use std::time::Duration;
 
 use util::{LcmPaths, python_peer};
@@ -24,19 +24,9 @@ fn text(b: &[u8]) -> String {
 /// controller and the mocap (`hrc reach`).
 /// Each test records on a port of its own.
 fn record_a_reach(dir: &Path, port: u16) -> PathBuf {
-    let paths = LcmPaths::get();
     let log = dir.join("reach.lcmlog");
     let url = &format!("udpm://239.255.76.67:{port}?ttl=0");
-    let mut logger = Command::new(paths.install.lcm_logger())
-        .arg(format!("--lcm-url={url}"))
-        .arg("--flush-interval=10")
-        .arg("--force")
-        .arg(&log)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start lcm-logger");
-    std::thread::sleep(Duration::from_millis(500));
+    let mut logger = util::start_logger(url, &log);
     let reach = hrc(&["--lcm-url", url, "-q", "reach", "--goal=-0.5,-0.3,0.3"]);
     assert!(reach.status.success(), "{}", text(&reach.stderr));
     std::thread::sleep(Duration::from_millis(300));

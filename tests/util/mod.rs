@@ -92,6 +92,22 @@ pub fn unhex(s: &str) -> Vec<u8> {
     (0..s.len()).step_by(2).map(|i| u8::from_str_radix(&s[i..i + 2], 16).expect("hex")).collect()
 }
 
+/// The official lcm-logger recording `url` into `log` (flushing every 10 ms), started and
+/// given half a second to subscribe; stop it with [`interrupt`].
+pub fn start_logger(url: &str, log: &Path) -> std::process::Child {
+    let child = Command::new(LcmPaths::get().install.lcm_logger())
+        .arg(format!("--lcm-url={url}"))
+        .arg("--flush-interval=10")
+        .arg("--force")
+        .arg(log)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start lcm-logger");
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    child
+}
+
 /// Sends SIGINT (as Ctrl-C would) and waits for the process.
 pub fn interrupt(child: &mut std::process::Child) {
     let _ = Command::new("kill").arg("-INT").arg(child.id().to_string()).status();

@@ -137,6 +137,14 @@ fn primitive(p: Primitive) -> &'static str {
 /// `s` as a JSON string literal.
 pub fn quote(s: &str) -> String {
     let mut out = String::with_capacity(s.len() + 2);
+    write_quoted(&mut out, s);
+    out
+}
+
+/// Appends `s` as a JSON string literal to `out`: quotes, backslashes and control
+/// characters escaped, everything else as it is (the generated `write_json` uses this
+/// too, through the messages' JSON runtime).
+pub fn write_quoted(out: &mut String, s: &str) {
     out.push('"');
     for c in s.chars() {
         match c {
@@ -152,7 +160,6 @@ pub fn quote(s: &str) -> String {
         }
     }
     out.push('"');
-    out
 }
 
 #[cfg(test)]

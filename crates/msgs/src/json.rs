@@ -62,21 +62,8 @@ pub fn float(out: &mut String, v: f32) {
     }
 }
 
-/// Appends a string literal, escaped as JSON requires.
+/// Appends a string literal, escaped as JSON requires (the escaping of the schemas'
+/// own strings, `hrc_lcmgen::json_schema::write_quoted`).
 pub fn string(out: &mut String, s: &str) {
-    out.push('"');
-    for c in s.chars() {
-        match c {
-            '"' => out.push_str("\\\""),
-            '\\' => out.push_str("\\\\"),
-            '\n' => out.push_str("\\n"),
-            '\r' => out.push_str("\\r"),
-            '\t' => out.push_str("\\t"),
-            c if (c as u32) < 0x20 => {
-                let _ = write!(out, "\\u{:04x}", c as u32);
-            }
-            c => out.push(c),
-        }
-    }
-    out.push('"');
+    hrc_lcmgen::json_schema::write_quoted(out, s);
 }

@@ -5,8 +5,9 @@
 //! against the plant's own tool position, which the log never sees), and the ideal twin
 //! must be seen to mistime the mismatched motions, not the ideal ones.
 
+mod util;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
@@ -31,29 +32,12 @@ struct Truth {
     reached_s: Vec<f64>,
 }
 
-fn tempdir(tag: &str) -> PathBuf {
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
-    let p = std::env::temp_dir().join(format!("hrc-replay-{tag}-{}-{nanos}", std::process::id()));
-    std::fs::create_dir_all(&p).expect("temp dir");
-    p
-}
-
 /// Runs the tasks of `GOALS` one after the other on `plant` (each published once the
 /// previous one is reached and held for 0.2 s) while lcm-logger records `port`.
 fn record(dir: &Path, port: u16, plant_cfg: PlantConfig) -> (PathBuf, Truth) {
     let url = format!("udpm://239.255.76.67:{port}?ttl=0");
     let log = dir.join("run.lcmlog");
-    let install = hrc_native::LcmInstall::locate().expect("LCM provisioned by the build");
-    let mut logger = Command::new(install.lcm_logger())
-        .arg(format!("--lcm-url={url}"))
-        .arg("--flush-interval=10")
-        .arg("--force")
-        .arg(&log)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start lcm-logger");
-    std::thread::sleep(Duration::from_millis(500));
+    let mut logger = util::start_logger(&url, &log);
 
     let cfg = CellConfig::default_cell().expect("the shipped cell");
     let lcm = Lcm::new(Some(&url)).expect("udpm");
@@ -101,8 +85,7 @@ fn record(dir: &Path, port: u16, plant_cfg: PlantConfig) -> (PathBuf, Truth) {
     c.add(sim);
     c.run(&lcm, &shutdown).expect("the run");
     std::thread::sleep(Duration::from_millis(400));
-    let _ = Command::new("kill").arg("-INT").arg(logger.id().to_string()).status();
-    let _ = logger.wait();
+    util::interrupt(&mut logger);
     let truth = std::mem::take(&mut *truth.lock().unwrap_or_else(PoisonError::into_inner));
     assert_eq!(truth.reached_s.len(), GOALS.len(), "the plant reached every goal: {truth:?}");
     (log, truth)
@@ -115,8 +98,8 @@ fn twin() -> Predictor {
 }
 
 #[test]
-fn validation_reads_back_what_a_mismatched_plant_did_and_sees_the_twin_predict_early() {
-    let dir = tempdir("mismatch");
+fn validation_reads_back_what_a_mismatched_plant_did_and_sees_the_twin_mistime_it() {
+    let dir = util::tempdir("mismatch");
     let mismatch =
         PlantConfig { latency_s: 0.04, mass_scale: 1.3, damping_scale: 3.0, seed: 7, ..PlantConfig::ideal() };
     let (log, truth) = record(&dir, 17711, mismatch);
@@ -166,7 +149,7 @@ fn validation_reads_back_what_a_mismatched_plant_did_and_sees_the_twin_predict_e
 
 #[test]
 fn a_log_without_mocap_or_tasks_names_what_is_missing_and_a_cut_log_is_salvaged() {
-    let dir = tempdir("missing");
+    let dir = util::tempdir("missing");
     let (log, _) = record(&dir, 17713, PlantConfig::ideal());
     let twin = twin();
     // Only the states: copy the log's state events into a new file.
