@@ -1,12 +1,14 @@
 //! `hrc fidelity`: how well the twin predicts the simulated robot (the study is
 //! `hrc_cell::fidelity`).
 
-use anyhow::bail;
+use std::path::PathBuf;
+
+use anyhow::{Context, bail};
 use hrc_cell::fidelity::{FidelitySettings, run_fidelity, summarize};
 use hrc_twin::Scene;
 use serde_json::json;
 
-use crate::nodes::load_config;
+use crate::nodes::{load_config, load_dynamics};
 use crate::progress::Progress;
 
 #[derive(Debug, clap::Args)]
@@ -23,6 +25,20 @@ pub struct FidelityArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
+    /// The twin's model of the robot fitted to a log (`hrc calibrate --out FILE`;
+    /// default: the scene's nominal model).
+    #[arg(long, value_name = "FILE")]
+    calibration: Option<PathBuf>,
+    /// Execute every scene on one plant with this command latency, ms, instead of a small
+    /// random mismatch per scene (with --plant-mass-scale and --plant-damping-scale).
+    #[arg(long, value_name = "MS")]
+    plant_latency_ms: Option<f64>,
+    /// The fixed plant's link-mass factor (default 1).
+    #[arg(long, value_name = "X", requires = "plant_latency_ms")]
+    plant_mass_scale: Option<f64>,
+    /// The fixed plant's joint-damping factor (default 1).
+    #[arg(long, value_name = "X", requires = "plant_latency_ms")]
+    plant_damping_scale: Option<f64>,
 }
 
 pub fn run(args: &FidelityArgs, quiet: bool) -> anyhow::Result<()> {
@@ -30,7 +46,20 @@ pub fn run(args: &FidelityArgs, quiet: bool) -> anyhow::Result<()> {
         bail!("--scenes must be at least 1 and --horizon in (0, 60] s");
     }
     let cfg = load_config(None)?;
-    let settings = FidelitySettings { scenes: args.scenes, seed: args.seed, horizon_s: args.horizon };
+    let plant = match args.plant_latency_ms {
+        Some(ms) => {
+            let d = hrc_twin::RobotDynamics {
+                latency_s: ms * 1e-3,
+                mass_scale: args.plant_mass_scale.unwrap_or(1.0),
+                damping_scale: args.plant_damping_scale.unwrap_or(1.0),
+            };
+            d.validate().context("the fixed plant (--plant-*)")?;
+            Some(d)
+        }
+        None => None,
+    };
+    let twin = load_dynamics(args.calibration.as_ref())?;
+    let settings = FidelitySettings { scenes: args.scenes, seed: args.seed, horizon_s: args.horizon, plant, twin };
     let started = std::time::Instant::now();
     let mut progress = Progress::new(args.scenes as u64, "scenes", quiet || args.json);
     let results = run_fidelity(&cfg, &Scene::Shipped, &settings, |done, results| {
@@ -47,6 +76,8 @@ pub fn run(args: &FidelityArgs, quiet: bool) -> anyhow::Result<()> {
             "{}",
             serde_json::to_string_pretty(&json!({
                 "scenes": n, "seed": args.seed, "horizon_s": args.horizon,
+                "plant": plant.map(|d| json!({"latency_s": d.latency_s, "mass_scale": d.mass_scale, "damping_scale": d.damping_scale})),
+                "twin": {"latency_s": twin.latency_s, "mass_scale": twin.mass_scale, "damping_scale": twin.damping_scale},
                 "verdict_match": s.matched, "match_rate": s.matched as f64 / n as f64,
                 "predicted_feasible_executed_ok": s.confusion[0], "predicted_feasible_executed_failed": s.confusion[1],
                 "predicted_infeasible_executed_ok": s.confusion[2], "predicted_infeasible_executed_failed": s.confusion[3],

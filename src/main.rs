@@ -21,6 +21,7 @@
 //! - `fidelity`: `hrc fidelity`, how well the twin predicts the simulated robot;
 //! - `validate`: `hrc validate`, every motion of a recorded run predicted again and
 //!   compared with the log;
+//! - `calibrate`: `hrc calibrate`, the twin's model of the robot fitted to a log;
 //! - `bridge`: `hrc bridge ur` and `hrc bridge natnet`, the hardware bridges;
 //! - `shellinfo`: `hrc completions` and `hrc man`, and `hrc setup` when it reaches the
 //!   engine (it hands it to the launcher);
@@ -35,6 +36,7 @@ mod anova;
 mod bridge;
 mod bus;
 mod buscheck;
+mod calibrate;
 mod experiment;
 mod fidelity;
 mod keys;
@@ -123,6 +125,10 @@ enum Command {
     /// predicted again from the logged state at its start and compared with what the log
     /// shows happened (reached and when, clearances, final error, tool-path RMS).
     Validate(validate::ValidateArgs),
+    /// Fit the twin's model of the robot (command latency, link masses, joint damping) to
+    /// a recorded run by replaying its commands; check it on a held-out part of the log
+    /// and write a calibration file for --calibration.
+    Calibrate(calibrate::CalibrateArgs),
     /// Run the twin node: kept in sync from the bus, answers prediction requests.
     Twin(predict::TwinArgs),
     /// Move the simulated UR10e to a goal with the live controller, both on one bus (the
@@ -187,6 +193,7 @@ fn main() {
         Command::Predict(args) => predict::run(&args),
         Command::Fidelity(args) => fidelity::run(&args, g.quiet > g.verbose),
         Command::Validate(args) => validate::run(&args, g.quiet > g.verbose),
+        Command::Calibrate(args) => calibrate::run(&args, g.quiet > g.verbose),
         Command::Twin(args) => predict::run_twin_node(g, &args),
         Command::Reach(args) => reach::run(g, &args),
         Command::Controller(args) => nodes::run_controller(g, &args),

@@ -45,6 +45,19 @@ pub struct ControllerArgs {
 }
 
 /// Loads the cell configuration from a file or the embedded default.
+/// The twin's model of the robot: a calibration file's (`hrc calibrate --out`), or the
+/// scene's nominal one.
+pub fn load_dynamics(path: Option<&PathBuf>) -> anyhow::Result<hrc_twin::RobotDynamics> {
+    Ok(match path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            let c = hrc_config::RobotCalibration::from_toml(&text, &p.display().to_string())?;
+            hrc_twin::RobotDynamics::from(&c)
+        }
+        None => hrc_twin::RobotDynamics::NOMINAL,
+    })
+}
+
 pub fn load_config(path: Option<&PathBuf>) -> anyhow::Result<CellConfig> {
     Ok(match path {
         Some(p) => {

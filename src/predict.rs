@@ -11,7 +11,7 @@ use hrc_twin::scenario::Scenario;
 use serde_json::json;
 
 use crate::bus::{Global, run_alone};
-use crate::nodes::{SolverArg, load_config};
+use crate::nodes::{SolverArg, load_config, load_dynamics};
 
 #[derive(Debug, clap::Args)]
 pub struct PredictArgs {
@@ -31,6 +31,10 @@ pub struct PredictArgs {
     /// Cell configuration (default: the embedded config/cell.toml).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
+    /// The twin's model of the robot fitted to a log (`hrc calibrate --out FILE`;
+    /// default: the scene's nominal model).
+    #[arg(long, value_name = "FILE")]
+    calibration: Option<PathBuf>,
 }
 
 fn reason_name(r: Reason) -> &'static str {
@@ -91,7 +95,8 @@ pub fn run(args: &PredictArgs) -> anyhow::Result<()> {
     scenario.apply_overrides(&mut cfg);
     let solver = args.solver.choice();
     let relaxable = cfg.obstacles.iter().position(|o| o.relaxable).unwrap_or(0);
-    let predictor = Predictor::new(&Scene::Shipped, cfg, ur10e_model()?, args.threads, solver)?;
+    let dynamics = load_dynamics(args.calibration.as_ref())?;
+    let predictor = Predictor::with_dynamics(&Scene::Shipped, cfg, ur10e_model()?, args.threads, solver, dynamics)?;
     let (snapshot, spec) = scenario.to_request(&predictor, HOME_Q_RAD)?;
     let p = predictor.predict(&snapshot, &spec)?;
     if args.json {
@@ -135,11 +140,17 @@ pub struct TwinArgs {
     /// Cell configuration (default: the embedded config/cell.toml).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
+    /// The twin's model of the robot fitted to a log (`hrc calibrate --out FILE`;
+    /// default: the scene's nominal model).
+    #[arg(long, value_name = "FILE")]
+    calibration: Option<PathBuf>,
 }
 
 pub fn run_twin_node(global: &Global, args: &TwinArgs) -> anyhow::Result<()> {
     let cfg = load_config(args.config.as_ref())?;
-    let predictor = Predictor::new(&Scene::Shipped, cfg, ur10e_model()?, args.threads, args.solver.choice())?;
+    let dynamics = load_dynamics(args.calibration.as_ref())?;
+    let predictor =
+        Predictor::with_dynamics(&Scene::Shipped, cfg, ur10e_model()?, args.threads, args.solver.choice(), dynamics)?;
     let bus = global.open(None)?;
     eprintln!(
         "twin: answering {} on {} ({} threads, bus {})",

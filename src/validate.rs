@@ -13,7 +13,7 @@ use hrc_twin::Scene;
 use hrc_twin::predictor::Predictor;
 use serde_json::json;
 
-use crate::nodes::{SolverArg, load_config};
+use crate::nodes::{SolverArg, load_config, load_dynamics};
 
 #[derive(Debug, clap::Args)]
 pub struct ValidateArgs {
@@ -36,6 +36,10 @@ pub struct ValidateArgs {
     /// QP solver of the rollouts.
     #[arg(long, value_enum, default_value_t = SolverArg::ActiveSet)]
     solver: SolverArg,
+    /// The twin's model of the robot fitted to a log (`hrc calibrate --out FILE`;
+    /// default: the scene's nominal model).
+    #[arg(long, value_name = "FILE")]
+    calibration: Option<PathBuf>,
 }
 
 fn number(v: f64) -> serde_json::Value {
@@ -134,7 +138,8 @@ pub fn run(args: &ValidateArgs, quiet: bool) -> anyhow::Result<()> {
         bail!("{} does not exist", args.log.display());
     }
     let cfg = load_config(args.config.as_ref())?;
-    let predictor = Predictor::new(&Scene::Shipped, cfg, ur10e_model()?, 1, args.solver.choice())?;
+    let dynamics = load_dynamics(args.calibration.as_ref())?;
+    let predictor = Predictor::with_dynamics(&Scene::Shipped, cfg, ur10e_model()?, 1, args.solver.choice(), dynamics)?;
     if let Some(dir) = &args.out {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }

@@ -92,11 +92,13 @@ pub fn unhex(s: &str) -> Vec<u8> {
     (0..s.len()).step_by(2).map(|i| u8::from_str_radix(&s[i..i + 2], 16).expect("hex")).collect()
 }
 
-/// The official lcm-logger recording `url` into `log` (flushing every 10 ms), started and
+/// The official lcm-logger recording `url` (a `udpm://…?` URL) into `log`, flushing
+/// every 10 ms, with a 4 MiB receive buffer (as far as the kernel's `rmem_max` allows,
+/// which `.ci/run` raises) so that a burst of a lockstep run is not dropped; started and
 /// given half a second to subscribe; stop it with [`interrupt`].
 pub fn start_logger(url: &str, log: &Path) -> std::process::Child {
     let child = Command::new(LcmPaths::get().install.lcm_logger())
-        .arg(format!("--lcm-url={url}"))
+        .arg(format!("--lcm-url={url}&recv_buf_size=4194304"))
         .arg("--flush-interval=10")
         .arg("--force")
         .arg(log)

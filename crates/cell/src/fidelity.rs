@@ -16,7 +16,7 @@ use hrc_msgs::{channels, hrc};
 use hrc_node::Shutdown;
 use hrc_sim::Pace;
 use hrc_twin::predictor::{BodyState, PredictionSpec, Predictor, Snapshot};
-use hrc_twin::{Plant, PlantConfig, Scene};
+use hrc_twin::{Plant, PlantConfig, RobotDynamics, Scene};
 
 use crate::cell::controller;
 use crate::harness::{CellError, Composition};
@@ -31,6 +31,11 @@ pub struct FidelitySettings {
     pub seed: u64,
     /// Horizon of prediction and execution, s.
     pub horizon_s: f64,
+    /// One plant for every scene (its latency, masses and damping) instead of a small
+    /// random mismatch per scene; the scenes and the noise are drawn as without it.
+    pub plant: Option<RobotDynamics>,
+    /// The twin's model of the robot (a calibration), or the nominal one.
+    pub twin: RobotDynamics,
 }
 
 /// One scene: what the twin said and what the plant did.
@@ -61,7 +66,7 @@ pub fn run_fidelity(
     mut progress: impl FnMut(usize, &[SceneResult]),
 ) -> Result<Vec<SceneResult>, CellError> {
     let model = ur10e_model().map_err(|e| CellError::setup("robot model", e))?;
-    let predictor = Predictor::new(scene, cfg.clone(), model, 1, SolverChoice::ActiveSet)
+    let predictor = Predictor::with_dynamics(scene, cfg.clone(), model, 1, SolverChoice::ActiveSet, settings.twin)
         .map_err(|e| CellError::setup("twin", e))?;
     let mut rng = Seeded::new(settings.seed);
     let mut results = Vec::with_capacity(settings.scenes);
@@ -75,7 +80,7 @@ pub fn run_fidelity(
             let (d, a) = (rng.range(0.15, 0.45), rng.range(0.0, std::f64::consts::TAU));
             [(goal[0] + d * a.cos()).clamp(-1.1, 0.1), (goal[1] + d * a.sin()).clamp(-0.6, 0.6), 0.096]
         };
-        let plant_cfg = PlantConfig {
+        let mut plant_cfg = PlantConfig {
             latency_s: rng.range(0.0, 0.008),
             noise_q_rad: 1e-4,
             noise_qd_radps: 1e-3,
@@ -85,6 +90,10 @@ pub fn run_fidelity(
             seed: rng.seed(),
             period_s: cfg.cbf.dt_s,
         };
+        if let Some(d) = settings.plant {
+            (plant_cfg.latency_s, plant_cfg.mass_scale, plant_cfg.damping_scale) =
+                (d.latency_s, d.mass_scale, d.damping_scale);
+        }
         let bodies = vec![
             BodyState {
                 name: "turtlebot".into(),

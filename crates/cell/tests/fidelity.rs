@@ -9,7 +9,13 @@ use hrc_twin::Scene;
 fn the_twin_agrees_with_the_mismatched_plant_and_a_seed_reproduces_the_study() {
     let cfg = CellConfig::default_cell().expect("config");
     let scene = Scene::Shipped;
-    let settings = FidelitySettings { scenes: 10, seed: 2026, horizon_s: 5.0 };
+    let settings = FidelitySettings {
+        scenes: 10,
+        seed: 2026,
+        horizon_s: 5.0,
+        plant: None,
+        twin: hrc_twin::RobotDynamics::NOMINAL,
+    };
     let mut calls = 0;
     let results = run_fidelity(&cfg, &scene, &settings, |done, r| {
         calls += 1;

@@ -174,12 +174,12 @@ impl std::fmt::Display for ConfigError {
 
 impl std::error::Error for ConfigError {}
 
-fn err(field: impl Into<String>, message: impl Into<String>) -> ConfigError {
+pub(crate) fn err(field: impl Into<String>, message: impl Into<String>) -> ConfigError {
     ConfigError { field: field.into(), message: message.into() }
 }
 
 /// `v` in `(lo, hi]` (`lo` excluded) or `[lo, hi]` with `closed`.
-fn within(field: &str, v: f64, lo: f64, hi: f64, closed: bool, unit: &str) -> Result<(), ConfigError> {
+pub(crate) fn within(field: &str, v: f64, lo: f64, hi: f64, closed: bool, unit: &str) -> Result<(), ConfigError> {
     let ok = v.is_finite() && v <= hi && if closed { v >= lo } else { v > lo };
     if ok {
         Ok(())

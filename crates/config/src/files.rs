@@ -13,6 +13,8 @@ pub enum FileKind {
     JobScenario,
     /// A prediction scenario (`scenarios/paper_turtlebot_blocks_place.toml`: `[task]`).
     PredictionScenario,
+    /// A calibration of the twin's robot model (`hrc calibrate --out`: `[calibration]`).
+    RobotCalibration,
 }
 
 impl FileKind {
@@ -24,6 +26,8 @@ impl FileKind {
             Some(FileKind::JobScenario)
         } else if has("task") {
             Some(FileKind::PredictionScenario)
+        } else if has("calibration") {
+            Some(FileKind::RobotCalibration)
         } else if has("nodes") || has("robot") {
             Some(FileKind::CellFile)
         } else if has("cbf") || has("watchdog") {
@@ -40,6 +44,7 @@ impl FileKind {
             FileKind::CellFile => "a cell file",
             FileKind::JobScenario => "a job scenario",
             FileKind::PredictionScenario => "a prediction scenario",
+            FileKind::RobotCalibration => "a calibration of the twin",
         }
     }
 
@@ -50,6 +55,9 @@ impl FileKind {
             FileKind::CellFile => "hrc up --cell",
             FileKind::JobScenario => "--scenario of hrc up, experiment, sim, voice and operator",
             FileKind::PredictionScenario => "hrc predict --scenario",
+            FileKind::RobotCalibration => {
+                "--calibration of hrc predict, twin, validate and up, and a cell file's [twin]"
+            }
         }
     }
 

@@ -4,7 +4,9 @@
 //!
 //! - [`config`]: [`CellConfig`] (`config/cell.toml`): every safety value required,
 //!   range-checked, the bad field named;
-//! - [`files`]: [`FileKind`], the four kinds of TOML file the project reads, told apart by
+//! - [`calibration`]: [`RobotCalibration`], the twin's robot model fitted to a log
+//!   (`hrc calibrate`), only what the log identified;
+//! - [`files`]: [`FileKind`], the five kinds of TOML file the project reads, told apart by
 //!   their top-level keys, so that a file given to the wrong command is named for what it is;
 //! - [`robot`]: the shipped UR10e model and its home configuration;
 //! - [`tracker`]: [`BodyTracker`], a tracked rigid body (pose, estimated velocity, age);
@@ -22,6 +24,7 @@
 //! No I/O beyond parsing text, no clock, no entropy (every random draw is seeded), no wire
 //! types: the nodes convert at their edges.
 
+pub mod calibration;
 pub mod clearance;
 pub mod config;
 pub mod files;
@@ -32,6 +35,7 @@ pub mod solver;
 pub mod timing;
 pub mod tracker;
 
+pub use calibration::RobotCalibration;
 pub use clearance::Clearances;
 pub use config::{CellConfig, ConfigError, DEFAULT_CELL_TOML};
 pub use files::FileKind;

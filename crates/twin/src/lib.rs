@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 
 use mujoco_rs::prelude::*;
 
-pub use plant::{Plant, PlantConfig, PlantState};
+pub use plant::{Plant, PlantConfig, PlantState, RobotDynamics};
 
 /// The MuJoCo version this crate is built for.
 pub const MUJOCO_VERSION: &str = "3.17.0";

@@ -122,6 +122,49 @@ impl CellIndex {
     }
 }
 
+/// How a robot's dynamics differ from the scene's nominal model, as the plant plays them
+/// and as a calibrated twin models them (`hrc calibrate` fits them to a log).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotDynamics {
+    /// Delay between a command's arrival and its effect, s.
+    pub latency_s: f64,
+    /// Factor on every arm link's mass and inertia (the robot's gravity compensation
+    /// assumes the nominal masses).
+    pub mass_scale: f64,
+    /// Factor on every arm joint's damping.
+    pub damping_scale: f64,
+}
+
+impl From<&hrc_config::RobotCalibration> for RobotDynamics {
+    /// A calibration's model; what it did not identify stays nominal.
+    fn from(c: &hrc_config::RobotCalibration) -> Self {
+        RobotDynamics {
+            latency_s: c.latency_s,
+            mass_scale: c.mass_scale.unwrap_or(1.0),
+            damping_scale: c.damping_scale.unwrap_or(1.0),
+        }
+    }
+}
+
+impl RobotDynamics {
+    /// The scene's own model: no latency, nominal masses and damping.
+    pub const NOMINAL: RobotDynamics = RobotDynamics { latency_s: 0.0, mass_scale: 1.0, damping_scale: 1.0 };
+
+    /// Checks the ranges the plant and the twin take; the error names the field.
+    pub fn validate(&self) -> Result<(), TwinError> {
+        let bad = |field: &'static str, value: f64| TwinError::Config { field, value };
+        if !(self.latency_s.is_finite() && (0.0..=1.0).contains(&self.latency_s)) {
+            return Err(bad("latency_s", self.latency_s));
+        }
+        for (f, v) in [("mass_scale", self.mass_scale), ("damping_scale", self.damping_scale)] {
+            if !(v.is_finite() && v > 0.1 && v < 10.0) {
+                return Err(bad(f, v));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// How the plant differs from the ideal model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlantConfig {
@@ -162,22 +205,17 @@ impl PlantConfig {
         if !(self.period_s.is_finite() && self.period_s > 0.0 && self.period_s <= 0.1) {
             return Err(bad("period_s", self.period_s));
         }
-        for (f, v) in
-            [("latency_s", self.latency_s), ("noise_q_rad", self.noise_q_rad), ("noise_qd_radps", self.noise_qd_radps)]
-        {
+        for (f, v) in [("noise_q_rad", self.noise_q_rad), ("noise_qd_radps", self.noise_qd_radps)] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(bad(f, v));
             }
         }
-        if self.latency_s > 1.0 {
-            return Err(bad("latency_s", self.latency_s));
-        }
-        for (f, v) in [("mass_scale", self.mass_scale), ("damping_scale", self.damping_scale)] {
-            if !(v.is_finite() && v > 0.1 && v < 10.0) {
-                return Err(bad(f, v));
-            }
-        }
-        Ok(())
+        self.dynamics().validate()
+    }
+
+    /// Its latency, masses and damping.
+    pub fn dynamics(&self) -> RobotDynamics {
+        RobotDynamics { latency_s: self.latency_s, mass_scale: self.mass_scale, damping_scale: self.damping_scale }
     }
 }
 
@@ -201,8 +239,8 @@ pub struct Plant {
     tcp_site: usize,
     pending: VecDeque<(f64, f64, [f64; 6])>,
     active: Option<(f64, [f64; 6])>,
-    /// Integral of the joint velocity error, rad.
-    servo_integral_rad: [f64; 6],
+    /// The robot's joint velocity servo.
+    servo: Servo,
     /// In a protective stop until this simulation time, s (`NEG_INFINITY`: not).
     protective_stop_until_s: f64,
     /// Physics steps per control period.
@@ -239,20 +277,7 @@ impl Plant {
         let tcp_site = model
             .name_to_id(MjtObjBase::mjOBJ_SITE, "tcp")
             .ok_or_else(|| TwinError::MissingName { kind: "site".into(), name: "tcp".into() })?;
-        // Mismatch: masses and inertias of the arm's bodies, joint damping.
-        let nbody = model.ffi().nbody as usize;
-        let arm_bodies: Vec<usize> = (0..nbody).filter(|&b| is_arm_body(&model, b, index.shoulder)).collect();
-        for &b in &arm_bodies {
-            // The robot's own gravity compensation assumes the nominal masses.
-            model.body_gravcomp_mut()[b] /= cfg.mass_scale;
-            model.body_mass_mut()[b] *= cfg.mass_scale;
-            for v in &mut model.body_inertia_mut()[b] {
-                *v *= cfg.mass_scale;
-            }
-        }
-        for &d in &index.dof_adr {
-            model.dof_damping_mut()[d] *= cfg.damping_scale;
-        }
+        apply_dynamics(&mut model, &index, cfg.mass_scale, cfg.damping_scale);
         let substeps = crate::substeps(cfg.period_s, model.ffi().opt.timestep)?;
         let mut data = MjData::new(Box::new(model));
         if data.model().ffi().nkey > 0 {
@@ -270,7 +295,7 @@ impl Plant {
             tcp_site,
             pending: VecDeque::new(),
             active: None,
-            servo_integral_rad: [0.0; 6],
+            servo: Servo::default(),
             protective_stop_until_s: f64::NEG_INFINITY,
             substeps,
             cfg,
@@ -293,6 +318,37 @@ impl Plant {
     pub fn command(&mut self, qd_radps: [f64; 6], valid_for_s: f64) {
         let now = self.time_s();
         let apply = now + self.cfg.latency_s;
+        let qd = if qd_radps.iter().all(|v| v.is_finite()) { qd_radps } else { [0.0; 6] };
+        self.pending.push_back((apply, apply + valid_for_s.max(0.0), qd));
+    }
+
+    /// Puts the arm at `q_rad`, `qd_radps` now, with no command pending or in force and
+    /// the servo's integral cleared: the start of a window of a recorded run replayed
+    /// through the plant (`hrc calibrate`; the plant's clock runs on).
+    pub fn reset_to(&mut self, q_rad: &[f64; 6], qd_radps: &[f64; 6]) {
+        for i in 0..6 {
+            self.data.qpos_mut()[self.index.qpos_adr[i]] = q_rad[i];
+            self.data.qvel_mut()[self.index.dof_adr[i]] = qd_radps[i];
+        }
+        self.data.forward();
+        self.pending.clear();
+        self.active = None;
+        self.servo = Servo::default();
+        self.protective_stop_until_s = f64::NEG_INFINITY;
+    }
+
+    /// Sets the command latency (s, in `[0, 1]`) for the commands that arrive from now on.
+    pub fn set_latency(&mut self, latency_s: f64) -> Result<(), TwinError> {
+        let d = RobotDynamics { latency_s, ..self.cfg.dynamics() };
+        d.validate()?;
+        self.cfg.latency_s = latency_s;
+        Ok(())
+    }
+
+    /// A command that arrived at simulation time `arrival_s` (not before an earlier one):
+    /// like [`Plant::command`], for replaying a recorded command stream.
+    pub fn command_at(&mut self, qd_radps: [f64; 6], valid_for_s: f64, arrival_s: f64) {
+        let apply = arrival_s + self.cfg.latency_s;
         let qd = if qd_radps.iter().all(|v| v.is_finite()) { qd_radps } else { [0.0; 6] };
         self.pending.push_back((apply, apply + valid_for_s.max(0.0), qd));
     }
@@ -321,12 +377,9 @@ impl Plant {
         };
         let dt = self.data.model().ffi().opt.timestep;
         let qd_true = self.true_qd();
-        for i in 0..6 {
-            let limit = SERVO_INTEGRAL_LIMIT_RADPS / SERVO_INTEGRAL_GAIN_PER_S;
-            let acc = self.servo_integral_rad[i] + (qd[i] - qd_true[i]) * dt;
-            self.servo_integral_rad[i] = acc.clamp(-limit, limit);
-            let ctrl = qd[i] + SERVO_INTEGRAL_GAIN_PER_S * self.servo_integral_rad[i];
-            self.data.ctrl_mut()[self.index.actuator[i]] = self.index.servo(i, ctrl, qd_true[i]);
+        let ctrl = self.servo.ctrl(&self.index, &qd, &qd_true, dt);
+        for (i, c) in ctrl.iter().enumerate() {
+            self.data.ctrl_mut()[self.index.actuator[i]] = *c;
         }
         self.data.step();
         if self.arm_in_contact() {
@@ -436,6 +489,51 @@ impl Plant {
             }
         }
         out
+    }
+}
+
+/// The robot's joint velocity servo: the actuator's proportional servo (the MJCF's
+/// velocity actuators, MuJoCo's implicit damping) with an integral term on the velocity
+/// error, its output kept to the torque limit ([`CellIndex::servo`]). The plant commands
+/// through it. The twin's rollouts use the proportional servo alone: with the integral
+/// term in the twin too, `hrc fidelity --seed 2026` kept its 198/200 verdicts but its
+/// mean time-to-goal error rose from 17.4 to 19.6 ms (p95 42 → 52 ms).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct Servo {
+    /// Integral of the joint velocity error, rad.
+    integral_rad: [f64; 6],
+}
+
+impl Servo {
+    /// The actuator commands of one physics step of `dt_s` for the desired joint
+    /// velocities at the joints' velocities `qd_radps`.
+    pub(crate) fn ctrl(&mut self, index: &CellIndex, desired: &[f64; 6], qd_radps: &[f64; 6], dt_s: f64) -> [f64; 6] {
+        let limit = SERVO_INTEGRAL_LIMIT_RADPS / SERVO_INTEGRAL_GAIN_PER_S;
+        std::array::from_fn(|i| {
+            let acc = self.integral_rad[i] + (desired[i] - qd_radps[i]) * dt_s;
+            self.integral_rad[i] = acc.clamp(-limit, limit);
+            let ctrl = desired[i] + SERVO_INTEGRAL_GAIN_PER_S * self.integral_rad[i];
+            index.servo(i, ctrl, qd_radps[i])
+        })
+    }
+}
+
+/// A robot heavier or lighter than the scene's nominal model, with more or less joint
+/// friction: every arm link's mass and inertia times `mass_scale` (the robot's own
+/// gravity compensation still assumes the nominal masses), every arm joint's damping
+/// times `damping_scale`. The plant's mismatch and a calibrated twin are made so.
+pub(crate) fn apply_dynamics(model: &mut MjModel, index: &CellIndex, mass_scale: f64, damping_scale: f64) {
+    let nbody = model.ffi().nbody as usize;
+    let arm_bodies: Vec<usize> = (0..nbody).filter(|&b| is_arm_body(model, b, index.shoulder)).collect();
+    for &b in &arm_bodies {
+        model.body_gravcomp_mut()[b] /= mass_scale;
+        model.body_mass_mut()[b] *= mass_scale;
+        for v in &mut model.body_inertia_mut()[b] {
+            *v *= mass_scale;
+        }
+    }
+    for &d in &index.dof_adr {
+        model.dof_damping_mut()[d] *= damping_scale;
     }
 }
 

@@ -33,7 +33,7 @@ use hrc_cbf::{CbfController, Obstacle, QpSolver, Relaxation, RowKind, TaskSpec};
 use hrc_config::{BodyPose, CellConfig, SolverChoice, cbf_controller, fill_obstacles, solver_for};
 use hrc_kinematics::RobotModel;
 
-use crate::plant::CellIndex;
+use crate::plant::{CellIndex, RobotDynamics, apply_dynamics};
 use crate::{Scene, TwinError};
 
 /// The most alternatives one prediction searches for: each costs a verifying rollout,
@@ -316,6 +316,10 @@ struct TwinModel {
     geom_names: Vec<String>,
     /// Physics steps per control period.
     substeps: usize,
+    /// The robot's dynamics the model was made with.
+    dynamics: RobotDynamics,
+    /// The command latency in physics steps.
+    latency_steps: usize,
 }
 
 /// The predictor: model, configuration and the number of worker threads.
@@ -345,8 +349,25 @@ impl Predictor {
         threads: usize,
         solver: SolverChoice,
     ) -> Result<Self, TwinError> {
+        Self::with_dynamics(scene, cfg, robot, threads, solver, RobotDynamics::NOMINAL)
+    }
+
+    /// A predictor whose model of the robot has these dynamics (a calibration fitted to a
+    /// log by `hrc calibrate`): masses and damping as the plant applies them, commands
+    /// delayed by the latency in its rollouts.
+    pub fn with_dynamics(
+        scene: &Scene,
+        cfg: CellConfig,
+        robot: RobotModel,
+        threads: usize,
+        solver: SolverChoice,
+        dynamics: RobotDynamics,
+    ) -> Result<Self, TwinError> {
+        dynamics.validate()?;
         let mut model = scene.compile()?;
         let index = CellIndex::resolve(&mut model)?;
+        apply_dynamics(&mut model, &index, dynamics.mass_scale, dynamics.damping_scale);
+        let latency_steps = (dynamics.latency_s / model.ffi().opt.timestep).round() as usize;
         let substeps = crate::substeps(cfg.cbf.dt_s, model.ffi().opt.timestep)?;
         let ngeom = model.ffi().ngeom as usize;
         let geom_names = (0..ngeom)
@@ -363,7 +384,7 @@ impl Predictor {
             return Err(TwinError::Config { field: "contact-free copy of the scene", value: f64::NAN });
         }
         Ok(Predictor {
-            twin: TwinModel { model, contact_free, index, geom_names, substeps },
+            twin: TwinModel { model, contact_free, index, geom_names, substeps, dynamics, latency_steps },
             cfg,
             template,
             threads: threads.max(1),
@@ -375,6 +396,11 @@ impl Predictor {
     /// The configuration in use.
     pub fn config(&self) -> &CellConfig {
         &self.cfg
+    }
+
+    /// The robot's dynamics the twin models.
+    pub fn dynamics(&self) -> RobotDynamics {
+        self.twin.dynamics
     }
 
     /// The robot model the rollouts' controller uses.
@@ -867,12 +893,16 @@ struct Candidate {
     relax: Relaxation,
 }
 
-/// One worker's mutable state: its own MuJoCo data, controller and solver.
+/// One worker's mutable state: its own MuJoCo data, controller and solver, and the
+/// commands in flight.
 struct Worker<'m> {
     data: MjData<&'m MjModel>,
     ctl: CbfController,
     solver: Box<dyn QpSolver + Send>,
     obstacles: Vec<Obstacle>,
+    /// The commands of the last `latency_steps` physics steps, oldest at `delay_head`.
+    delay: Vec<[f64; 6]>,
+    delay_head: usize,
 }
 
 impl<'m> Worker<'m> {
@@ -893,9 +923,15 @@ impl<'m> Worker<'m> {
         t_s: f64,
     ) {
         for s in 0..twin.substeps {
-            for i in 0..6 {
+            let mut desired: [f64; 6] = std::array::from_fn(|i| command_radps[i]);
+            if !self.delay.is_empty() {
+                // The command takes effect `latency_steps` physics steps after it is sent.
+                std::mem::swap(&mut desired, &mut self.delay[self.delay_head]);
+                self.delay_head = (self.delay_head + 1) % self.delay.len();
+            }
+            for (i, d) in desired.iter().enumerate() {
                 let qvel = self.data.qvel()[twin.index.dof_adr[i]];
-                self.data.ctrl_mut()[twin.index.actuator[i]] = twin.index.servo(i, command_radps[i], qvel);
+                self.data.ctrl_mut()[twin.index.actuator[i]] = twin.index.servo(i, *d, qvel);
             }
             if s == 0 {
                 self.data.step();
@@ -928,6 +964,8 @@ impl<'m> Worker<'m> {
             ctl: p.template.clone(),
             solver: solver_for(p.solver, &p.template),
             obstacles: Vec::with_capacity(p.cfg.obstacles.len() + 1),
+            delay: vec![[0.0; 6]; p.twin.latency_steps],
+            delay_head: 0,
         }
     }
 
@@ -962,8 +1000,11 @@ impl<'m> Worker<'m> {
         }
         self.data.forward();
         self.ctl.set_previous_command(&Vector6::from_row_slice(&snap.qd_radps));
-        // Every rollout starts like a fresh solver, whichever worker runs it.
+        // Every rollout starts like a fresh solver, whichever worker runs it, with the
+        // commands in flight those that kept the arm at its velocity.
         self.solver.reset();
+        self.delay.fill(snap.qd_radps);
+        self.delay_head = 0;
 
         let n_obj = cfg.obstacles.len();
         let mut r = Rollout {

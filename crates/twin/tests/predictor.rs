@@ -231,3 +231,38 @@ fn bad_input_is_an_error_never_a_verdict() {
     assert!(e.to_request(&p, HOME_Q_RAD).expect_err("unknown site").message.contains("nowhere"));
     assert!(Scenario::from_toml("name = \"x\"\nbogus = 1\n", "t.toml").is_err());
 }
+
+/// A calibrated twin models the robot it was fitted to: with a command latency the arm
+/// starts later (it is still at rest while the first commands are in flight, and behind
+/// the nominal rollout a tenth of a second in); the traced rollout is the predicted one;
+/// impossible dynamics are refused.
+#[test]
+fn a_twin_with_latency_moves_later_and_traces_what_it_predicts() {
+    use hrc_twin::RobotDynamics;
+    let sc = scenario("free_path.toml");
+    let nominal = predictor(&sc, 1);
+    let (snap, spec) = sc.to_request(&nominal, HOME_Q_RAD).expect("request");
+    let mut cfg = CellConfig::default_cell().expect("valid");
+    sc.apply_overrides(&mut cfg);
+    let slow = RobotDynamics { latency_s: 0.06, ..RobotDynamics::NOMINAL };
+    let scene = Scene::File(root().join("models/mjcf/scene.xml"));
+    let late =
+        Predictor::with_dynamics(&scene, cfg.clone(), ur10e_model().expect("urdf"), 1, SolverChoice::ActiveSet, slow)
+            .expect("predictor");
+    assert_eq!(late.dynamics(), slow);
+    let (a, b) = (nominal.trace(&snap, &spec).expect("nominal"), late.trace(&snap, &spec).expect("late"));
+    assert!(a.feasible && b.feasible);
+    assert_ne!(a.rollout.trajectory_hash, b.rollout.trajectory_hash);
+    let at = |t: &hrc_twin::predictor::Traced, k: usize| t.points[k].goal_error_m;
+    // 25 periods = 50 ms: still inside the latency, the arm has not moved.
+    assert!((at(&b, 25) - at(&b, 0)).abs() < 1e-4, "{} → {}", at(&b, 0), at(&b, 25));
+    assert!(at(&a, 25) < at(&a, 0) - 1e-3, "the nominal twin is moving: {} → {}", at(&a, 0), at(&a, 25));
+    assert!(at(&b, 50) > at(&a, 50) + 0.005, "behind at 0.1 s: {} against {}", at(&b, 50), at(&a, 50));
+    let predicted = late.predict(&snap, &spec).expect("predict");
+    assert_eq!(b.rollout, predicted.rollout, "trace runs the nominal rollout of predict");
+    assert_eq!(b.points.len(), predicted.rollout.steps);
+    let bad = RobotDynamics { latency_s: 2.0, ..RobotDynamics::NOMINAL };
+    let e = Predictor::with_dynamics(&scene, cfg, ur10e_model().expect("urdf"), 1, SolverChoice::ActiveSet, bad)
+        .expect_err("two seconds of latency");
+    assert!(e.to_string().contains("latency_s"), "{e}");
+}

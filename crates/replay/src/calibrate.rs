@@ -1,0 +1,493 @@
+//! `hrc calibrate`: the twin's model of the robot fitted to a recorded run.
+//!
+//! **What is replayed.** Short windows of the log (0.3 s, 150 control periods): the
+//! logged joint state at a window's start, then the logged command stream, each command
+//! arriving when the state it answers was sampled (`state_seq`, on the robot
+//! controller's clock: no wall clock, so a run faster than real time replays on its own
+//! time), through a [`Plant`] with the candidate dynamics; its joint positions are
+//! compared with the logged ones period by period. The commands of the latency before a
+//! window are queued too, so that what is in flight at its start acts in it.
+//!
+//! **What is fitted** ([`RobotDynamics`]): the command latency (a scan in 5 ms steps to
+//! 0.2 s, refined to 1 ms), then the link-mass and joint-damping factors (golden-section
+//! searches on their logarithms), then the latency again. The objective is the RMS joint
+//! error over the fit windows.
+//!
+//! **Identified or not.** A parameter is identified when moving it off the fit (latency
+//! ±4 ms, mass ×/÷ 1.25, damping ×/÷ 1.5) raises the objective by at least 2 % in both
+//! directions; otherwise the log does not tell it (a velocity servo hides its damping,
+//! slow motions hide the masses), it is reported as not identified and the calibration
+//! file leaves it out.
+//!
+//! **Held out.** Every third motion episode (by task id) is left out of the fit: its
+//! windows measure the replay error before (nominal model) and after, and its episodes
+//! are validated ([`crate::validate`]) with the nominal and with the calibrated twin.
+//!
+//! Memory is bounded for a log of any length: windows are kept at a stride that doubles
+//! whenever more than [`MAX_WINDOWS`] have been collected.
+
+use std::collections::VecDeque;
+use std::path::Path;
+
+use hrc_bus::log::{LogError, LogReader};
+use hrc_msgs::{AnyMessage, hrc};
+use hrc_twin::{Plant, PlantConfig, RobotDynamics, Scene, TwinError};
+
+/// Control periods per window.
+pub const WINDOW_PERIODS: usize = 150;
+/// Most windows kept per part (fit, held out).
+pub const MAX_WINDOWS: usize = 48;
+/// The longest latency searched, s.
+pub const MAX_LATENCY_S: f64 = 0.2;
+
+/// A window of a recorded run.
+#[derive(Debug, Clone, PartialEq)]
+struct Window {
+    /// Logged joint positions and velocities at the start.
+    q0: [f64; 6],
+    qd0: [f64; 6],
+    /// The logged joint positions after each period.
+    q: Vec<[f64; 6]>,
+    /// Commands: (arrival after the window's start, s — negative before it; valid for,
+    /// s; joint velocities).
+    commands: Vec<(f64, f64, [f64; 6])>,
+}
+
+/// What the log gave.
+#[derive(Debug, Default, Clone, PartialEq)]
+pub struct Windows {
+    fit: Vec<Window>,
+    held_out: Vec<Window>,
+    /// Task ids of the held-out motion episodes.
+    pub held_out_tasks: Vec<i64>,
+    /// Control period of the log, s (median spacing of the states).
+    pub period_s: f64,
+}
+
+impl Windows {
+    /// Windows in the fit and held out.
+    pub fn counts(&self) -> (usize, usize) {
+        (self.fit.len(), self.held_out.len())
+    }
+}
+
+/// Why a log cannot be calibrated from.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum CalibrateError {
+    /// The log could not be opened or read.
+    #[error("cannot read the log: {0}")]
+    Log(#[from] LogError),
+    /// Too few windows of motion with commands to fit or to hold out.
+    #[error(
+        "the log has {fit} windows of commanded motion to fit and {held_out} to hold out; at least 4 and 1 are needed \
+         (it needs HRC_UR10E_STATE and HRC_JOINT_VELOCITY_COMMAND during tasks on HRC_ACTIVE_TASK; it has {states} states, \
+         {commands} commands, {tasks} task ids)"
+    )]
+    TooLittle {
+        /// Fit windows.
+        fit: usize,
+        /// Held-out windows.
+        held_out: usize,
+        /// States read.
+        states: u64,
+        /// Commands read.
+        commands: u64,
+        /// Distinct task ids.
+        tasks: u64,
+    },
+    /// The replay plant could not be built.
+    #[error("cannot build the replay plant: {0}")]
+    Twin(#[from] TwinError),
+}
+
+/// A state as the windows need it.
+#[derive(Debug, Clone, Copy)]
+struct StateRow {
+    seq: i64,
+    time_s: f64,
+    q: [f64; 6],
+    qd: [f64; 6],
+    normal: bool,
+}
+
+/// A command: the state it answers, how long it is valid, the velocities.
+#[derive(Debug, Clone, Copy)]
+struct CommandRow {
+    state_seq: i64,
+    valid_for_s: f64,
+    qd: [f64; 6],
+}
+
+/// Collects windows while the log streams by.
+struct Collector {
+    /// The newest states, enough for a window and the latency before it.
+    states: VecDeque<StateRow>,
+    commands: VecDeque<CommandRow>,
+    task_id: Option<i64>,
+    task_index: usize,
+    motion: bool,
+    /// States since the last window was cut.
+    since_cut: usize,
+    fit: Vec<Window>,
+    held_out: Vec<Window>,
+    fit_stride: usize,
+    held_stride: usize,
+    fit_seen: usize,
+    held_seen: usize,
+    held_out_tasks: Vec<i64>,
+    spacing: Vec<f64>,
+    counts: (u64, u64, u64),
+}
+
+/// Whether motion episode `index` (0-based) is held out of the fit.
+fn held_out(index: usize) -> bool {
+    index % 3 == 2
+}
+
+impl Collector {
+    fn new() -> Self {
+        Collector {
+            states: VecDeque::new(),
+            commands: VecDeque::new(),
+            task_id: None,
+            task_index: 0,
+            motion: false,
+            since_cut: 0,
+            fit: Vec::new(),
+            held_out: Vec::new(),
+            fit_stride: 1,
+            held_stride: 1,
+            fit_seen: 0,
+            held_seen: 0,
+            held_out_tasks: Vec::new(),
+            spacing: Vec::new(),
+            counts: (0, 0, 0),
+        }
+    }
+
+    fn on_message(&mut self, m: &AnyMessage) {
+        match m {
+            AnyMessage::ActiveTask(t) if self.task_id != Some(t.task_id) => {
+                self.counts.2 += 1;
+                self.task_id = Some(t.task_id);
+                let was_motion = self.motion;
+                self.motion = matches!(t.kind, hrc::ActiveTask::KIND_POSITION | hrc::ActiveTask::KIND_HOME);
+                if was_motion {
+                    self.task_index += 1;
+                }
+                if self.motion && held_out(self.task_index) {
+                    self.held_out_tasks.push(t.task_id);
+                }
+                self.since_cut = 0;
+            }
+            AnyMessage::Ur10eState(s) => {
+                self.counts.0 += 1;
+                if !(s.q_rad.iter().chain(&s.qd_radps).all(|v| v.is_finite()) && s.controller_time_s.is_finite()) {
+                    return;
+                }
+                if let Some(last) = self.states.back()
+                    && (s.seq != last.seq + 1 || s.controller_time_s <= last.time_s)
+                {
+                    // A gap: windows never span one.
+                    self.states.clear();
+                    self.since_cut = 0;
+                }
+                if let Some(last) = self.states.back()
+                    && self.spacing.len() < 4096
+                {
+                    self.spacing.push(s.controller_time_s - last.time_s);
+                }
+                self.states.push_back(StateRow {
+                    seq: s.seq,
+                    time_s: s.controller_time_s,
+                    q: s.q_rad,
+                    qd: s.qd_radps,
+                    normal: s.safety_mode == hrc::Ur10eState::SAFETY_MODE_NORMAL,
+                });
+                let keep = 2 * WINDOW_PERIODS + 1;
+                while self.states.len() > keep {
+                    self.states.pop_front();
+                }
+                self.since_cut += 1;
+                if self.motion && self.since_cut > WINDOW_PERIODS && self.states.len() >= keep {
+                    self.cut();
+                }
+            }
+            AnyMessage::JointVelocityCommand(c) => {
+                self.counts.1 += 1;
+                self.commands.push_back(CommandRow {
+                    state_seq: c.state_seq,
+                    valid_for_s: (c.valid_until_utime - c.utime) as f64 * 1e-6,
+                    qd: c.qd_radps,
+                });
+                while self.commands.len() > 4 * WINDOW_PERIODS {
+                    self.commands.pop_front();
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// The newest `WINDOW_PERIODS + 1` states as a window, with the states before them
+    /// as the latency's lead-in.
+    fn cut(&mut self) {
+        self.since_cut = 0;
+        let n = self.states.len();
+        let start = n - (WINDOW_PERIODS + 1);
+        let s0 = self.states[start];
+        let rows: Vec<StateRow> = self.states.iter().skip(start).copied().collect();
+        if rows.iter().any(|r| !r.normal) {
+            return;
+        }
+        let lead_in_s = MAX_LATENCY_S + 0.01;
+        let time_of = |seq: i64| self.states.iter().find(|r| r.seq == seq).map(|r| r.time_s);
+        let commands: Vec<(f64, f64, [f64; 6])> = self
+            .commands
+            .iter()
+            .filter_map(|c| time_of(c.state_seq).map(|t| (t - s0.time_s, c.valid_for_s, c.qd)))
+            .filter(|(t, _, _)| *t >= -lead_in_s && *t < rows[WINDOW_PERIODS].time_s - s0.time_s)
+            .collect();
+        let moving = commands.iter().any(|(t, _, qd)| *t >= 0.0 && qd.iter().any(|v| v.abs() > 0.05));
+        if !moving || commands.iter().filter(|(t, _, _)| *t >= 0.0).count() < WINDOW_PERIODS / 2 {
+            return;
+        }
+        let w = Window { q0: s0.q, qd0: s0.qd, q: rows[1..].iter().map(|r| r.q).collect(), commands };
+        let (list, stride, seen) = if held_out(self.task_index) {
+            (&mut self.held_out, &mut self.held_stride, &mut self.held_seen)
+        } else {
+            (&mut self.fit, &mut self.fit_stride, &mut self.fit_seen)
+        };
+        *seen += 1;
+        if (*seen - 1) % *stride != 0 {
+            return;
+        }
+        list.push(w);
+        if list.len() > MAX_WINDOWS {
+            // Keep every other one and take half as many from now on.
+            let mut k = 0;
+            list.retain(|_| {
+                k += 1;
+                k % 2 == 1
+            });
+            *stride *= 2;
+        }
+    }
+}
+
+/// Reads the windows of the log at `path` (streamed; a damaged log salvaged).
+pub fn windows(path: &Path, progress: &mut dyn FnMut(u64, u64)) -> Result<Windows, CalibrateError> {
+    let mut reader = LogReader::salvaging(path)?;
+    let mut c = Collector::new();
+    let mut last = 0;
+    while let Some(event) = reader.next_event()? {
+        if let Ok(m) = AnyMessage::decode(&event.channel, &event.data) {
+            c.on_message(&m);
+        }
+        let (at, total) = reader.progress();
+        if at - last >= 1 << 20 {
+            last = at;
+            progress(at, total);
+        }
+    }
+    let (fit, held) = (c.fit.len(), c.held_out.len());
+    if fit < 4 || held < 1 {
+        return Err(CalibrateError::TooLittle {
+            fit,
+            held_out: held,
+            states: c.counts.0,
+            commands: c.counts.1,
+            tasks: c.counts.2,
+        });
+    }
+    c.spacing.sort_by(f64::total_cmp);
+    let period_s = c.spacing.get(c.spacing.len() / 2).copied().unwrap_or(hrc_twin::plant::UR_PERIOD_S);
+    Ok(Windows { fit: c.fit, held_out: c.held_out, held_out_tasks: c.held_out_tasks, period_s })
+}
+
+/// The replay error of a set of windows under some dynamics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReplayError {
+    /// RMS joint position error, rad.
+    pub joint_rms_rad: f64,
+}
+
+/// Replays windows through plants of given dynamics; one plant per mass and damping,
+/// its latency set per evaluation.
+struct Replayer<'a> {
+    scene: &'a Scene,
+    period_s: f64,
+    plant: Option<(f64, f64, Plant)>,
+    evaluations: usize,
+}
+
+impl Replayer<'_> {
+    fn error(&mut self, windows: &[Window], d: RobotDynamics) -> Result<ReplayError, CalibrateError> {
+        self.evaluations += 1;
+        let rebuild = !matches!(&self.plant, Some((m, k, _)) if *m == d.mass_scale && *k == d.damping_scale);
+        if rebuild {
+            let cfg = PlantConfig {
+                mass_scale: d.mass_scale,
+                damping_scale: d.damping_scale,
+                period_s: self.period_s,
+                ..PlantConfig::ideal()
+            };
+            let plant = Plant::from_scene(self.scene, cfg, hrc_config::HOME_Q_RAD)?;
+            self.plant = Some((d.mass_scale, d.damping_scale, plant));
+        }
+        let Some((_, _, plant)) = self.plant.as_mut() else { unreachable!("built above") };
+        plant.set_latency(d.latency_s)?;
+        let (mut sum, mut n) = (0.0, 0usize);
+        for w in windows {
+            plant.reset_to(&w.q0, &w.qd0);
+            let t0 = plant.time_s();
+            for (t, valid_for, qd) in &w.commands {
+                plant.command_at(*qd, *valid_for, t0 + t);
+            }
+            for q_logged in &w.q {
+                plant.step();
+                let q = plant.true_q();
+                sum += q.iter().zip(q_logged).map(|(a, b)| (a - b) * (a - b)).sum::<f64>();
+                n += 6;
+            }
+        }
+        Ok(ReplayError { joint_rms_rad: (sum / n.max(1) as f64).sqrt() })
+    }
+}
+
+/// A fitted parameter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fitted {
+    /// Its value (the nominal one when not identified).
+    pub value: f64,
+    /// Whether the log identified it.
+    pub identified: bool,
+    /// How much the objective rose when the parameter was moved off the fit, the smaller
+    /// of the two directions (0.05: 5 %).
+    pub sensitivity: f64,
+}
+
+/// The result of a fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fit {
+    /// The command latency, s.
+    pub latency_s: Fitted,
+    /// The link-mass factor.
+    pub mass_scale: Fitted,
+    /// The joint-damping factor.
+    pub damping_scale: Fitted,
+    /// The dynamics the twin takes: identified parameters fitted, the rest nominal.
+    pub dynamics: RobotDynamics,
+    /// Replay error of the fit windows, nominal and fitted.
+    pub fit_error: (ReplayError, ReplayError),
+    /// Replay error of the held-out windows, nominal and fitted.
+    pub held_out_error: (ReplayError, ReplayError),
+    /// Plant replays of all windows the search ran.
+    pub evaluations: usize,
+}
+
+/// Relative rise of the objective that makes a parameter identified.
+pub const IDENTIFIED_RISE: f64 = 0.02;
+
+/// Fits the dynamics to the windows.
+pub fn fit(scene: &Scene, w: &Windows) -> Result<Fit, CalibrateError> {
+    let mut r = Replayer { scene, period_s: w.period_s, plant: None, evaluations: 0 };
+    let windows = &w.fit;
+    let mut d = RobotDynamics::NOMINAL;
+    let nominal_fit = r.error(windows, d)?;
+    d.latency_s = scan_latency(&mut r, windows, d, 0.0, MAX_LATENCY_S, 0.005)?;
+    d.latency_s = scan_latency(&mut r, windows, d, d.latency_s - 0.004, d.latency_s + 0.004, 0.001)?;
+    for _ in 0..2 {
+        d.mass_scale = golden(&mut r, windows, d, |d, v| RobotDynamics { mass_scale: v, ..d }, 0.5, 2.0)?;
+        d.damping_scale = golden(&mut r, windows, d, |d, v| RobotDynamics { damping_scale: v, ..d }, 0.2, 5.0)?;
+        d.latency_s = scan_latency(&mut r, windows, d, d.latency_s - 0.006, d.latency_s + 0.006, 0.001)?;
+    }
+    let best = r.error(windows, d)?.joint_rms_rad;
+    let mut rise = |a: RobotDynamics, b: RobotDynamics| -> Result<f64, CalibrateError> {
+        let (ea, eb) = (r.error(windows, a)?.joint_rms_rad, r.error(windows, b)?.joint_rms_rad);
+        Ok(ea.min(eb) / best.max(1e-12) - 1.0)
+    };
+    let s_lat = rise(
+        RobotDynamics { latency_s: (d.latency_s - 0.004).max(0.0), ..d },
+        RobotDynamics { latency_s: d.latency_s + 0.004, ..d },
+    )?;
+    let s_mass = rise(
+        RobotDynamics { mass_scale: d.mass_scale / 1.25, ..d },
+        RobotDynamics { mass_scale: d.mass_scale * 1.25, ..d },
+    )?;
+    let s_damp = rise(
+        RobotDynamics { damping_scale: d.damping_scale / 1.5, ..d },
+        RobotDynamics { damping_scale: d.damping_scale * 1.5, ..d },
+    )?;
+    let fitted = |value: f64, nominal: f64, sensitivity: f64| {
+        let identified = sensitivity >= IDENTIFIED_RISE;
+        Fitted { value: if identified { value } else { nominal }, identified, sensitivity }
+    };
+    let latency_s = fitted(d.latency_s, 0.0, s_lat);
+    let mass_scale = fitted(d.mass_scale, 1.0, s_mass);
+    let damping_scale = fitted(d.damping_scale, 1.0, s_damp);
+    let dynamics =
+        RobotDynamics { latency_s: latency_s.value, mass_scale: mass_scale.value, damping_scale: damping_scale.value };
+    let fit_error = (nominal_fit, r.error(windows, dynamics)?);
+    let held_out_error = (r.error(&w.held_out, RobotDynamics::NOMINAL)?, r.error(&w.held_out, dynamics)?);
+    Ok(Fit { latency_s, mass_scale, damping_scale, dynamics, fit_error, held_out_error, evaluations: r.evaluations })
+}
+
+/// The latency in `[from, to]` (within `[0, MAX_LATENCY_S]`) at `step` that replays
+/// `windows` best, the rest of `d` kept.
+fn scan_latency(
+    r: &mut Replayer<'_>,
+    windows: &[Window],
+    d: RobotDynamics,
+    from: f64,
+    to: f64,
+    step: f64,
+) -> Result<f64, CalibrateError> {
+    let mut best = (f64::INFINITY, d.latency_s);
+    let mut k = 0;
+    loop {
+        let l = from.max(0.0) + k as f64 * step;
+        if l > to.min(MAX_LATENCY_S) + 1e-9 {
+            break;
+        }
+        let e = r.error(windows, RobotDynamics { latency_s: l, ..d })?.joint_rms_rad;
+        if e < best.0 {
+            best = (e, l);
+        }
+        k += 1;
+    }
+    Ok(best.1)
+}
+
+/// Golden-section search of `set(d, v)` for `v` in `[lo, hi]` on a log scale.
+fn golden(
+    r: &mut Replayer<'_>,
+    windows: &[Window],
+    d: RobotDynamics,
+    set: impl Fn(RobotDynamics, f64) -> RobotDynamics,
+    lo: f64,
+    hi: f64,
+) -> Result<f64, CalibrateError> {
+    let phi = (5f64.sqrt() - 1.0) / 2.0;
+    let mut j = |v: f64| r.error(windows, set(d, v.exp())).map(|e| e.joint_rms_rad);
+    let (mut a, mut b) = (lo.ln(), hi.ln());
+    let mut c = b - phi * (b - a);
+    let mut e = a + phi * (b - a);
+    let (mut fc, mut fe) = (j(c)?, j(e)?);
+    for _ in 0..14 {
+        if fc < fe {
+            b = e;
+            e = c;
+            fe = fc;
+            c = b - phi * (b - a);
+            fc = j(c)?;
+        } else {
+            a = c;
+            c = e;
+            fc = fe;
+            e = a + phi * (b - a);
+            fe = j(e)?;
+        }
+    }
+    Ok(((a + b) / 2.0).exp())
+}
