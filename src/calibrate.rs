@@ -121,19 +121,15 @@ pub fn run(args: &CalibrateArgs, quiet: bool) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&v)?);
         return Ok(());
     }
-    let show = |name: &str, p: &Fitted, unit: &str, scale: f64| {
-        if p.identified {
-            println!(
-                "{name:<14} {:.3}{unit} (identified: ±step raises the error {:.0} %)",
-                p.value * scale,
-                p.sensitivity * 1e2
-            );
-        } else {
-            println!(
-                "{name:<14} not identified (±step raises the error {:.1} %): the nominal model is kept",
-                p.sensitivity * 1e2
-            );
+    let show = |name: &str, p: &Fitted, unit: &str, scale: f64| match p.sensitivity {
+        Some(rise) if p.identified => {
+            println!("{name:<14} {:.3}{unit} (identified: ±step raises the error {:.0} %)", p.value * scale, rise * 1e2)
         }
+        Some(rise) => println!(
+            "{name:<14} not identified (±step raises the error {:.1} %): the nominal model is kept",
+            rise * 1e2
+        ),
+        None => println!("{name:<14} not identified (the servo's integral action hides it): the nominal model is kept"),
     };
     show("latency", &f.latency_s, " ms", 1e3);
     show("mass scale", &f.mass_scale, "", 1.0);

@@ -125,9 +125,10 @@ enum Command {
     /// predicted again from the logged state at its start and compared with what the log
     /// shows happened (reached and when, clearances, final error, tool-path RMS).
     Validate(validate::ValidateArgs),
-    /// Fit the twin's model of the robot (command latency, link masses, joint damping) to
-    /// a recorded run by replaying its commands; check it on a held-out part of the log
-    /// and write a calibration file for --calibration.
+    /// Fit the twin's model of the robot (command latency, joint damping; the link masses
+    /// are reported as not identifiable) to a recorded run by replaying its commands;
+    /// check it on a held-out part of the log and write a calibration file for
+    /// --calibration.
     Calibrate(calibrate::CalibrateArgs),
     /// Run the twin node: kept in sync from the bus, answers prediction requests.
     Twin(predict::TwinArgs),

@@ -225,8 +225,10 @@ fn calibration_recovers_the_latency_it_was_given_and_lowers_the_held_out_error()
     assert_eq!(w.held_out_tasks, [3], "the third motion is held out");
     let fit = hrc_replay::calibrate::fit(&Scene::Shipped, &w).expect("fit");
     assert!(fit.latency_s.identified && (fit.latency_s.value - 0.04).abs() <= 0.002, "{fit:#?}");
-    // A velocity servo hides the joint damping: the log cannot tell it, and says so.
+    // A velocity servo hides the joint damping, and its integral action the masses: the
+    // log cannot tell them, and the fit says so.
     assert!(!fit.damping_scale.identified && fit.damping_scale.value == 1.0, "{fit:#?}");
+    assert!(!fit.mass_scale.identified && fit.mass_scale.value == 1.0 && fit.mass_scale.sensitivity.is_none());
     let (before, after) = fit.held_out_error;
     assert!(after.joint_rms_rad < 0.2 * before.joint_rms_rad, "held-out replay error {before:?} → {after:?}");
 
@@ -239,12 +241,13 @@ fn calibration_recovers_the_latency_it_was_given_and_lowers_the_held_out_error()
     assert_eq!(latency["identified"], true, "{v}");
     assert!((latency["value"].as_f64().expect("a value") - fit.latency_s.value).abs() <= 0.002, "{v}");
     assert_eq!(v["parameters"]["damping_scale"]["identified"], false, "{v}");
+    assert_eq!(v["parameters"]["mass_scale"]["identified"], false, "{v}");
     let (b, a) = (v["before"]["tcp_rms_error_m"].as_f64(), v["after"]["tcp_rms_error_m"].as_f64());
     assert!(a.expect("after") < b.expect("before"), "the held-out tool-path error falls: {v}");
     assert_eq!(v["after"]["agreement"], serde_json::json!({"matched": 1, "total": 1}), "{v}");
     let text = std::fs::read_to_string(&file).expect("the calibration file");
     let cal = hrc_config::RobotCalibration::from_toml(&text, "twin.toml").expect("reads back");
-    assert!((cal.latency_s - 0.04).abs() <= 0.002 && cal.damping_scale.is_none(), "{text}");
+    assert!((cal.latency_s - 0.04).abs() <= 0.002 && cal.damping_scale.is_none() && cal.mass_scale.is_none(), "{text}");
     let again = hrc(&["-q", "calibrate", &log.display().to_string(), "--out", &file.display().to_string()]);
     assert_eq!(again.status.code(), Some(1), "an existing file is not overwritten");
     let out = hrc(&["validate", &log.display().to_string(), "--calibration", &file.display().to_string(), "--json"]);
@@ -273,15 +276,25 @@ fn calibration_recovers_the_latency_it_was_given_and_lowers_the_held_out_error()
     let _ = std::fs::remove_dir_all(dir);
 }
 
-/// Records a minute of the mismatched plant through 20 goals into `HRC_RECORD_OUT`
+/// Records a minute of a mismatched plant through 20 goals into `HRC_RECORD_OUT`
 /// (default: a temporary file), for the measurements of the calibration's closing note:
 /// `HRC_RECORD_OUT=minute.lcmlog cargo test --release --test recorded_runs -- --ignored`.
+/// `HRC_RECORD_PLANT=latency_ms,mass_scale,damping_scale` gives another plant than the
+/// tests' (40, 1.3, 3).
 #[test]
 #[ignore = "a minute of simulated motion; run by hand to measure"]
 fn record_a_minute_of_a_mismatched_plant() {
     let dir = util::tempdir("minute");
     let goals: Vec<[f64; 3]> = (0..20).map(|i| GOALS[i % GOALS.len()]).collect();
-    let (log, truth) = record_goals(&dir, 17715, mismatch(), &goals);
+    let plant = match std::env::var("HRC_RECORD_PLANT") {
+        Ok(v) => {
+            let x: Vec<f64> = v.split(',').map(|x| x.trim().parse().expect("a number")).collect();
+            assert_eq!(x.len(), 3, "HRC_RECORD_PLANT=latency_ms,mass_scale,damping_scale");
+            PlantConfig { latency_s: x[0] * 1e-3, mass_scale: x[1], damping_scale: x[2], ..mismatch() }
+        }
+        Err(_) => mismatch(),
+    };
+    let (log, truth) = record_goals(&dir, 17715, plant, &goals);
     assert_eq!(truth.reached_s.len(), goals.len());
     if let Ok(out) = std::env::var("HRC_RECORD_OUT") {
         std::fs::copy(&log, &out).expect("copy the log");

@@ -9,15 +9,21 @@
 //! window are queued too, so that what is in flight at its start acts in it.
 //!
 //! **What is fitted** ([`RobotDynamics`]): the command latency (a scan in 5 ms steps to
-//! 0.2 s, refined to 1 ms), then the link-mass and joint-damping factors (golden-section
-//! searches on their logarithms), then the latency again. The objective is the RMS joint
-//! error over the fit windows.
+//! 0.2 s, refined to 1 ms), then the joint-damping factor (a golden-section search on its
+//! logarithm), then the latency again. The objective is the RMS joint error over the fit
+//! windows.
 //!
-//! **Identified or not.** A parameter is identified when moving it off the fit (latency
-//! ±4 ms, mass ×/÷ 1.25, damping ×/÷ 1.5) raises the objective by at least 2 % in both
-//! directions; otherwise the log does not tell it (a velocity servo hides its damping,
-//! slow motions hide the masses), it is reported as not identified and the calibration
-//! file leaves it out.
+//! **Identified or not.** A fitted parameter is identified when moving it off the fit
+//! (latency ±4 ms, damping ×/÷ 1.5) raises the objective by at least 2 % in both
+//! directions; otherwise the log does not tell it (a velocity servo hides its damping),
+//! it is reported as not identified and the calibration file leaves it out.
+//!
+//! **The link masses are not fitted.** The robot's servo integrates its velocity error,
+//! which cancels a gravity-compensation error within a tenth of a second; a replay that
+//! starts a window without knowing that integral state sees the same arm whatever the
+//! masses. Fitted anyway, on plants with masses ×0.8, ×1.0, ×1.1 and ×1.3, the factor
+//! came out at 0.976–0.992 every time, each time with a sharp minimum: a value of the
+//! replay's model, not of the robot. It is reported as not identified.
 //!
 //! **Held out.** Every third motion episode (by task id) is left out of the fit: its
 //! windows measure the replay error before (nominal model) and after, and its episodes
@@ -363,8 +369,8 @@ pub struct Fitted {
     /// Whether the log identified it.
     pub identified: bool,
     /// How much the objective rose when the parameter was moved off the fit, the smaller
-    /// of the two directions (0.05: 5 %).
-    pub sensitivity: f64,
+    /// of the two directions (0.05: 5 %); `None` for a parameter not fitted.
+    pub sensitivity: Option<f64>,
 }
 
 /// The result of a fit.
@@ -372,7 +378,7 @@ pub struct Fitted {
 pub struct Fit {
     /// The command latency, s.
     pub latency_s: Fitted,
-    /// The link-mass factor.
+    /// The link-mass factor (not fitted: see the module documentation).
     pub mass_scale: Fitted,
     /// The joint-damping factor.
     pub damping_scale: Fitted,
@@ -398,7 +404,6 @@ pub fn fit(scene: &Scene, w: &Windows) -> Result<Fit, CalibrateError> {
     d.latency_s = scan_latency(&mut r, windows, d, 0.0, MAX_LATENCY_S, 0.005)?;
     d.latency_s = scan_latency(&mut r, windows, d, d.latency_s - 0.004, d.latency_s + 0.004, 0.001)?;
     for _ in 0..2 {
-        d.mass_scale = golden(&mut r, windows, d, |d, v| RobotDynamics { mass_scale: v, ..d }, 0.5, 2.0)?;
         d.damping_scale = golden(&mut r, windows, d, |d, v| RobotDynamics { damping_scale: v, ..d }, 0.2, 5.0)?;
         d.latency_s = scan_latency(&mut r, windows, d, d.latency_s - 0.006, d.latency_s + 0.006, 0.001)?;
     }
@@ -411,20 +416,16 @@ pub fn fit(scene: &Scene, w: &Windows) -> Result<Fit, CalibrateError> {
         RobotDynamics { latency_s: (d.latency_s - 0.004).max(0.0), ..d },
         RobotDynamics { latency_s: d.latency_s + 0.004, ..d },
     )?;
-    let s_mass = rise(
-        RobotDynamics { mass_scale: d.mass_scale / 1.25, ..d },
-        RobotDynamics { mass_scale: d.mass_scale * 1.25, ..d },
-    )?;
     let s_damp = rise(
         RobotDynamics { damping_scale: d.damping_scale / 1.5, ..d },
         RobotDynamics { damping_scale: d.damping_scale * 1.5, ..d },
     )?;
     let fitted = |value: f64, nominal: f64, sensitivity: f64| {
         let identified = sensitivity >= IDENTIFIED_RISE;
-        Fitted { value: if identified { value } else { nominal }, identified, sensitivity }
+        Fitted { value: if identified { value } else { nominal }, identified, sensitivity: Some(sensitivity) }
     };
     let latency_s = fitted(d.latency_s, 0.0, s_lat);
-    let mass_scale = fitted(d.mass_scale, 1.0, s_mass);
+    let mass_scale = Fitted { value: 1.0, identified: false, sensitivity: None };
     let damping_scale = fitted(d.damping_scale, 1.0, s_damp);
     let dynamics =
         RobotDynamics { latency_s: latency_s.value, mass_scale: mass_scale.value, damping_scale: damping_scale.value };

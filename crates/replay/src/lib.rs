@@ -3,8 +3,8 @@
 //!
 //! - [`validate`]: every motion episode of a log predicted again in the twin from the
 //!   logged snapshot at its start, and compared with what the log shows happened;
-//! - [`calibrate`]: the twin's model of the robot (command latency, link masses, joint
-//!   damping) fitted to a log by replaying its commands through the plant model;
+//! - [`calibrate`]: the twin's model of the robot (command latency, joint damping) fitted
+//!   to a log by replaying its commands through the plant model;
 //! - [`export`]: a log as an MCAP file with a JSON Schema per channel, for Foxglove and
 //!   any MCAP reader.
 //!
