@@ -1,7 +1,7 @@
 //! `hrc validate LOG`: every motion episode of a recorded run predicted again in the twin
 //! and compared with what the log shows (`hrc_replay::validate`): a table or JSON, and
-//! with `--out DIR` one CSV per episode of the predicted and recorded distance to the goal
-//! and clearance over time.
+//! with `--out DIR` per episode a figure (`hrc_replay::plot`, SVG and PNG) and a CSV of the
+//! predicted and recorded distance to the goal and clearances over time.
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -25,9 +25,9 @@ pub struct ValidateArgs {
     /// Print one JSON object instead of the table.
     #[arg(long)]
     json: bool,
-    /// Write one CSV per episode into this directory (created if missing): time, the
-    /// predicted and recorded distance to the goal, and clearance to objects and
-    /// operator.
+    /// Write per episode into this directory (created if missing) a figure of the
+    /// predicted and recorded distance to the goal and clearance over time (SVG and PNG)
+    /// and its data as CSV (time, distance to the goal, clearance to objects and operator).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Cell configuration the run used (default: the embedded config/cell.toml).
@@ -100,9 +100,20 @@ fn describe(o: &Outcome) -> String {
     }
 }
 
+/// One episode's figure (SVG, PNG) and series (CSV) in `dir`; the paths written.
+fn write_episode(dir: &Path, index: usize, e: &Episode, horizon_s: f64) -> anyhow::Result<Vec<PathBuf>> {
+    let stem = format!("episode-{index:03}-task-{}", e.task_id);
+    let figure = hrc_replay::plot::episode_figure(e, horizon_s);
+    let svg = dir.join(format!("{stem}.svg"));
+    std::fs::write(&svg, figure.svg()).with_context(|| format!("cannot write {}", svg.display()))?;
+    let png = dir.join(format!("{stem}.png"));
+    std::fs::write(&png, figure.png()?).with_context(|| format!("cannot write {}", png.display()))?;
+    Ok(vec![svg, png, write_csv(&dir.join(format!("{stem}.csv")), e)?])
+}
+
 /// One episode's series as CSV: the predicted point nearest each recorded state's time.
-fn write_csv(dir: &Path, index: usize, e: &Episode) -> anyhow::Result<PathBuf> {
-    let path = dir.join(format!("episode-{index:03}-task-{}.csv", e.task_id));
+fn write_csv(path: &Path, e: &Episode) -> anyhow::Result<PathBuf> {
+    let path = path.to_owned();
     let mut f = std::io::BufWriter::new(
         std::fs::File::create(&path).with_context(|| format!("cannot write {}", path.display()))?,
     );
@@ -156,8 +167,8 @@ pub fn run(args: &ValidateArgs, quiet: bool) -> anyhow::Result<()> {
         &mut |e| {
             index += 1;
             if let (Some(dir), None) = (&args.out, &csv_error) {
-                match write_csv(dir, index, e) {
-                    Ok(p) => written.push(p),
+                match write_episode(dir, index, e, args.horizon) {
+                    Ok(p) => written.extend(p),
                     Err(err) => csv_error = Some(err),
                 }
             }
@@ -223,7 +234,11 @@ pub fn run(args: &ValidateArgs, quiet: bool) -> anyhow::Result<()> {
         report.log_bytes as f64 / 1e6 / seconds.max(1e-9)
     );
     if let Some(dir) = &args.out {
-        println!("wrote      {} CSV files into {}", written.len(), dir.display());
+        println!(
+            "wrote      {} files into {} (per episode a figure as SVG and PNG, its data as CSV)",
+            written.len(),
+            dir.display()
+        );
     }
     Ok(())
 }

@@ -156,10 +156,20 @@ fn validate_prints_the_episodes_as_json_and_writes_their_series() {
     assert!(e["tcp_rms_error_m"].as_f64().is_some_and(|r| r < 0.002), "{e}");
     assert_eq!(e["agree"], true);
     assert_eq!(v["agreement"], serde_json::json!({"matched": 1, "total": 1}));
+    // The episode's figure, as SVG (the two series of both panels, the legend's dash) and
+    // as PNG.
+    let svg = std::fs::read_to_string(out_dir.join("episode-001-task-1.svg")).expect("the figure as SVG");
+    assert_eq!(svg.matches("<polyline").count(), 5, "{svg}");
+    assert!(svg.contains("task 1 reach: predicted reached in") && svg.contains("distance to the goal (m)"), "{svg}");
+    let png = std::fs::read(out_dir.join("episode-001-task-1.png")).expect("the figure as PNG");
+    assert!(png.starts_with(b"\x89PNG\r\n\x1a\n") && png.len() > 2000, "{} bytes", png.len());
     let csv = std::fs::read_to_string(out_dir.join("episode-001-task-1.csv")).expect("the episode's series");
     let mut lines = csv.lines();
     assert!(lines.next().is_some_and(|h| h.starts_with("t_s,predicted_goal_error_m,actual_goal_error_m")), "{csv}");
-    assert!(lines.count() > 1000, "one row per recorded state of the 2 s motion");
+    // One row per recorded state of the 2.3 s motion (1,139 states; lcm-logger may drop a
+    // few of a run ten times faster than real time).
+    let rows = lines.count();
+    assert!((900..=1139).contains(&rows), "{rows} rows");
 
     // Another project's log: the message says what is missing and what is there.
     let other = dir.join("other.lcmlog");

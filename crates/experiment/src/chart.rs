@@ -2,8 +2,8 @@
 //! bidirectional), a horizontal line at each mode's mean. One layout, drawn twice: as SVG
 //! and into an RGB raster written as PNG.
 
-use crate::font::glyph;
-use crate::raster::{PngError, encode_rgb};
+use hrc_plot::font::glyph;
+use hrc_plot::{PngError, encode_rgb};
 
 /// Job times per participant in both modes, s.
 #[derive(Debug, Clone, PartialEq)]

@@ -3,6 +3,8 @@
 //!
 //! - [`validate`]: every motion episode of a log predicted again in the twin from the
 //!   logged snapshot at its start, and compared with what the log shows happened;
+//! - [`plot`]: an episode's predicted and recorded distance to the goal and clearance
+//!   over time, as SVG and PNG (`hrc-plot`);
 //! - [`calibrate`]: the twin's model of the robot (command latency, joint damping) fitted
 //!   to a log by replaying its commands through the plant model;
 //! - [`export`]: a log as an MCAP file with a JSON Schema per channel, for Foxglove and
@@ -14,4 +16,5 @@
 
 pub mod calibrate;
 pub mod export;
+pub mod plot;
 pub mod validate;

@@ -1,12 +1,12 @@
-//! The chart's raster as a PNG file, through the `png` crate (deflate-compressed: the
-//! chart's flat colours shrink it from 1.5 MB of stored blocks to kilobytes).
+//! A figure's raster as a PNG file, through the `png` crate (deflate-compressed: the flat
+//! colours of a chart shrink it from 1.5 MB of stored blocks to kilobytes).
 //!
 //! Rows are written unfiltered (filter type 0): the flat colours compress as well without
 //! a filter, and an independent reader needs only zlib to check the pixels.
 
 /// Why a raster could not be written as PNG.
 #[derive(Debug, thiserror::Error)]
-#[error("the chart could not be written as PNG: {0}")]
+#[error("the figure could not be written as PNG: {0}")]
 pub struct PngError(#[from] png::EncodingError);
 
 /// Encodes `rgb` (`width * height * 3` bytes, rows top to bottom) as a PNG file.

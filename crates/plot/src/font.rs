@@ -1,5 +1,5 @@
-//! A 5 × 7 bitmap font for the PNG chart's labels: digits, lower-case letters and a few
-//! signs. Unknown characters are drawn as blanks.
+//! A 5 × 7 bitmap font for the text of a figure's raster: digits, lower-case letters and a
+//! few signs. Unknown characters are drawn as blanks.
 
 /// The rows of a glyph, top to bottom, bit 4 = leftmost pixel.
 pub fn glyph(c: char) -> [u8; 7] {
