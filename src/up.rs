@@ -37,10 +37,15 @@ pub struct UpArgs {
     /// Cell configuration (default: the embedded config/cell.toml).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
+    /// The twin's model of the robot fitted to a log (`hrc calibrate --out FILE`;
+    /// default: the scene's nominal model). A cell file gives it as `[cell] calibration`.
+    /// (`--calibration` is the mocap's.)
+    #[arg(long, value_name = "FILE")]
+    twin_calibration: Option<PathBuf>,
     /// A cell file (see config/cell-ur10e.toml): which nodes run here, the robot's and
     /// Motive's addresses, the bus, the calibration and the voice settings, instead of
     /// the flags.
-    #[arg(long, value_name = "FILE", conflicts_with_all = ["robot", "mocap", "scenario", "mode", "config"])]
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["robot", "mocap", "scenario", "mode", "config", "twin_calibration"])]
     cell: Option<PathBuf>,
     /// The robot: `sim` (the simulated UR10e) or `ur:HOST[:PORT]` (a UR10e over RTDE,
     /// port 30004 by default; the program goes to port 30003).
@@ -259,6 +264,11 @@ pub fn run(global: &Global, args: &UpArgs) -> anyhow::Result<()> {
     opts.cfg = cfg.clone();
     opts.scene = hrc_twin::Scene::file_or_shipped(file.as_ref().and_then(|f| f.cell.scene.clone()));
     opts.twin_threads = args.twin_threads;
+    let calibration = match &file {
+        Some(f) => f.cell.calibration.clone(),
+        None => args.twin_calibration.clone(),
+    };
+    opts.twin_dynamics = crate::nodes::load_dynamics(calibration.as_ref())?;
     opts.sink = sink;
     opts.scripted = scripted;
     opts.transcript = transcript;

@@ -223,7 +223,7 @@ pub fn run_voice(global: &Global, args: &VoiceArgs) -> anyhow::Result<()> {
         &cfg,
         &Scene::Shipped,
         hrc_twin::PlantConfig::ideal(),
-        1,
+        (1, hrc_twin::RobotDynamics::NOMINAL),
         hrc_bus::now_utime(),
     )?
     .decision;

@@ -65,6 +65,12 @@ fn robot_and_mocap_flags_are_checked() {
     let (ok, err) =
         hrc(&["up", "--robot", "ur:10.0.0.2", "--mocap", "natnet:10.0.0.3", "--rtde-listen", "127.0.0.1:0"]);
     assert!(!ok && err.contains("--rtde-listen"), "{err}");
+    // The twin's calibration is checked before anything starts, the bad field named.
+    let bad = std::env::temp_dir().join(format!("hrc-up-twin-{}.toml", std::process::id()));
+    std::fs::write(&bad, "[calibration]\nlatency_s = 0.01\nmass_scale = 20.0\n").expect("write");
+    let (ok, err) = hrc(&["up", "--scripted", "--twin-calibration", &bad.display().to_string()]);
+    assert!(!ok && err.contains("calibration.mass_scale: must be in (0.25, 4]"), "{err}");
+    let _ = std::fs::remove_file(bad);
 }
 
 #[test]

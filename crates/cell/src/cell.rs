@@ -22,7 +22,7 @@ use hrc_decision::{Machine, Mode, Stats};
 use hrc_node::{NodeContext, NodeKind, Shutdown};
 use hrc_sim::{Pace, SimRtdeRobot, SimStats};
 use hrc_twin::predictor::Predictor;
-use hrc_twin::{Plant, PlantConfig, Scene};
+use hrc_twin::{Plant, PlantConfig, RobotDynamics, Scene};
 
 pub use crate::harness::CellError;
 use crate::harness::Composition;
@@ -51,14 +51,22 @@ pub fn parts(
     cfg: &CellConfig,
     scene: &Scene,
     mut plant_cfg: PlantConfig,
-    twin_threads: usize,
+    twin: (usize, RobotDynamics),
     id_base: i64,
 ) -> Result<Parts, CellError> {
+    let (twin_threads, twin_dynamics) = twin;
     // The simulated robot runs at the controller's period.
     plant_cfg.period_s = cfg.cbf.dt_s;
     let model = ur10e_model().map_err(|e| CellError::setup("robot model", e))?;
-    let predictor = Predictor::new(scene, cfg.clone(), model, twin_threads.max(1), SolverChoice::ActiveSet)
-        .map_err(|e| CellError::setup("twin", e))?;
+    let predictor = Predictor::with_dynamics(
+        scene,
+        cfg.clone(),
+        model,
+        twin_threads.max(1),
+        SolverChoice::ActiveSet,
+        twin_dynamics,
+    )
+    .map_err(|e| CellError::setup("twin", e))?;
     let job = scenario.job(&predictor).map_err(|e| CellError::setup("job", e))?;
     let mut plant = Plant::from_scene(scene, plant_cfg, HOME_Q_RAD).map_err(|e| CellError::setup("plant", e))?;
     for b in &scenario.bodies {
@@ -124,6 +132,8 @@ pub struct CellOptions {
     pub mocap: Mocap,
     /// Worker threads of the twin.
     pub twin_threads: usize,
+    /// The twin's model of the robot (a calibration, or the nominal one).
+    pub twin_dynamics: RobotDynamics,
     /// The voice endpoint: request verification, limits, TLS.
     pub endpoint: EndpointConfig,
     /// Where the endpoint listens (bound by the caller, so errors come early).
@@ -161,6 +171,7 @@ impl CellOptions {
             robot: Robot::Sim { plant: PlantConfig::ideal(), pace: Pace::RealTime, rtde: None },
             mocap: Mocap::Sim,
             twin_threads: 2,
+            twin_dynamics: RobotDynamics::NOMINAL,
             endpoint,
             listener,
             sink: None,
@@ -193,6 +204,7 @@ pub fn compose(opts: CellOptions) -> Result<Composition, CellError> {
         robot,
         mocap,
         twin_threads,
+        twin_dynamics,
         endpoint,
         listener,
         sink,
@@ -206,7 +218,7 @@ pub fn compose(opts: CellOptions) -> Result<Composition, CellError> {
         Robot::Ur(_) => (PlantConfig::ideal(), Pace::RealTime),
     };
     let Parts { predictor, plant, mut decision } =
-        parts(&scenario, mode, &cfg, &scene, plant_cfg, twin_threads, hrc_bus::now_utime())?;
+        parts(&scenario, mode, &cfg, &scene, plant_cfg, (twin_threads, twin_dynamics), hrc_bus::now_utime())?;
     decision.require_nodes(true);
     let endpoint_addr = listener.local_addr().map_err(|e| CellError::setup("endpoint socket", e))?;
     let runs = |k: NodeKind| run.contains(&k);

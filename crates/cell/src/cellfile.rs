@@ -64,6 +64,9 @@ pub struct CellSection {
     pub mode: Option<String>,
     /// The MuJoCo scene of the twin (default: the shipped one).
     pub scene: Option<PathBuf>,
+    /// The twin's model of the robot fitted to a log (`hrc calibrate --out`; default:
+    /// the scene's nominal model).
+    pub calibration: Option<PathBuf>,
 }
 
 /// `[robot]`: the UR10e's controller.
@@ -233,6 +236,7 @@ impl CellFile {
             config: resolve(&raw.cell.config),
             job: resolve(&raw.cell.job),
             scene: resolve(&raw.cell.scene),
+            calibration: resolve(&raw.cell.calibration),
             mode: raw.cell.mode.clone(),
         };
         if let Some(m) = &cell.mode
@@ -333,6 +337,9 @@ skill_id = ["amzn1.ask.skill.x"]
         assert_eq!(c.bus.key, Some(PathBuf::from("/etc/hrc/cell.key")));
         assert_eq!(c.mocap.as_ref().and_then(|m| m.calibration.clone()), Some(PathBuf::from("/etc/hrc/motive.toml")));
         assert_eq!(c.voice.as_ref().map(|v| v.speech.as_str()), Some("console"));
+        assert_eq!(c.cell.calibration, None);
+        let c = parse(&GOOD.replace("[bus]", "[cell]\ncalibration = \"twin.toml\"\n[bus]")).expect("valid");
+        assert_eq!(c.cell.calibration, Some(PathBuf::from("/etc/hrc/twin.toml")));
     }
 
     #[test]

@@ -29,7 +29,7 @@ use hrc_decision::{Mode, Phase};
 use hrc_msgs::{channels, hrc};
 use hrc_node::{NodeKind, Shutdown};
 use hrc_sim::{Pace, ScenePlan};
-use hrc_twin::{Plant, PlantConfig, Scene};
+use hrc_twin::{Plant, PlantConfig, RobotDynamics, Scene};
 
 use crate::DecisionNode;
 use crate::cell::{Parts, controller, parts};
@@ -360,7 +360,8 @@ pub fn run_once(
     scene: &Scene,
     timeout_s: f64,
 ) -> Result<RunOutcome, CellError> {
-    let Parts { predictor, plant, decision } = parts(scenario, mode, cfg, scene, p.plant.clone(), 1, T0)?;
+    let Parts { predictor, plant, decision } =
+        parts(scenario, mode, cfg, scene, p.plant.clone(), (1, RobotDynamics::NOMINAL), T0)?;
     let lcm = Lcm::new(Some("memq://")).map_err(|x| CellError::setup("bus", x))?;
     let shutdown = Shutdown::new();
     // The conductor's subscriptions, before anything is published.

@@ -56,7 +56,7 @@ impl FileKind {
             FileKind::JobScenario => "--scenario of hrc up, experiment, sim, voice and operator",
             FileKind::PredictionScenario => "hrc predict --scenario",
             FileKind::RobotCalibration => {
-                "--calibration of hrc predict, twin, validate and up, and a cell file's [twin]"
+                "--calibration of hrc predict, twin, validate and fidelity, hrc up --twin-calibration, a cell file's [cell] calibration"
             }
         }
     }
