@@ -1,9 +1,8 @@
 //! The Fig. 4 chart of the paper: one bar per participant and mode (red one-way, blue
-//! bidirectional), a horizontal line at each mode's mean. One layout, drawn twice: as SVG
-//! and into an RGB raster written as PNG.
+//! bidirectional), a horizontal line at each mode's mean. One layout, an `hrc_plot::Figure`
+//! drawn twice: as SVG and into an RGB raster written as PNG.
 
-use hrc_plot::font::glyph;
-use hrc_plot::{PngError, encode_rgb};
+use hrc_plot::{Figure, PngError};
 
 /// Job times per participant in both modes, s.
 #[derive(Debug, Clone, PartialEq)]
@@ -133,115 +132,43 @@ impl Chart {
         t
     }
 
-    /// The chart as SVG.
-    pub fn svg(&self) -> String {
+    /// The chart as a figure: grid, bars, dashed mean lines, axes, legend and labels.
+    pub fn figure(&self) -> Figure {
         let l = self.layout();
-        let hex = |c: [u8; 3]| format!("#{:02x}{:02x}{:02x}", c[0], c[1], c[2]);
-        let mut s = format!(
-            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{WIDTH}\" height=\"{HEIGHT}\" viewBox=\"0 0 {WIDTH} {HEIGHT}\" font-family=\"sans-serif\" font-size=\"14\">\n<rect width=\"100%\" height=\"100%\" fill=\"#ffffff\"/>\n"
-        );
+        let mut f = Figure::new(WIDTH, HEIGHT);
+        let right = LEFT + Self::plot_w();
         let mut v = 0.0;
         while v <= l.y_max + 1e-9 {
-            let y = Self::y_px(&l, v);
-            s.push_str(&format!(
-                "<line x1=\"{LEFT}\" y1=\"{y:.1}\" x2=\"{:.1}\" y2=\"{y:.1}\" stroke=\"{}\"/>\n",
-                LEFT + Self::plot_w(),
-                hex(GRID_RGB)
-            ));
+            f.rect(LEFT, Self::y_px(&l, v), Self::plot_w(), 1.0, GRID_RGB);
             v += l.y_step;
         }
         for b in self.bars() {
-            s.push_str(&format!(
-                "<rect x=\"{:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"{}\"/>\n",
-                b.x,
-                b.y,
-                b.w,
-                b.h,
-                hex(b.rgb)
-            ));
+            f.rect(b.x, b.y, b.w, b.h, b.rgb);
         }
         let (m1, m2) = self.mean_lines_px();
         for (y, c) in [(m1, ONE_WAY_RGB), (m2, BIDIRECTIONAL_RGB)] {
-            s.push_str(&format!(
-                "<line x1=\"{LEFT}\" y1=\"{y:.1}\" x2=\"{:.1}\" y2=\"{y:.1}\" stroke=\"{}\" stroke-width=\"2\" stroke-dasharray=\"8 5\"/>\n",
-                LEFT + Self::plot_w(),
-                hex(c)
-            ));
+            f.line(vec![(LEFT, y), (right, y)], c, 2.0, Some((8.0, 5.0)));
         }
         let base = TOP + Self::plot_h();
-        s.push_str(&format!(
-            "<line x1=\"{LEFT}\" y1=\"{TOP}\" x2=\"{LEFT}\" y2=\"{base}\" stroke=\"{0}\"/>\n<line x1=\"{LEFT}\" y1=\"{base}\" x2=\"{1:.1}\" y2=\"{base}\" stroke=\"{0}\"/>\n",
-            hex(AXIS_RGB),
-            LEFT + Self::plot_w()
-        ));
+        f.rect(LEFT - 1.0, TOP, 1.0, Self::plot_h(), AXIS_RGB);
+        f.rect(LEFT - 1.0, base, Self::plot_w() + 1.0, 1.0, AXIS_RGB);
         let legend_x = LEFT + Self::plot_w() - 330.0;
         for (y, c) in [(18.0, ONE_WAY_RGB), (40.0, BIDIRECTIONAL_RGB)] {
-            s.push_str(&format!(
-                "<rect x=\"{legend_x:.1}\" y=\"{y}\" width=\"14\" height=\"14\" fill=\"{}\"/>\n",
-                hex(c)
-            ));
+            f.rect(legend_x, y, 14.0, 14.0, c);
         }
         for (x, y, text, c) in self.labels() {
-            let esc = text.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;");
-            s.push_str(&format!("<text x=\"{x:.1}\" y=\"{:.1}\" fill=\"{}\">{esc}</text>\n", y + 12.0, hex(c)));
+            f.text(x, y, text, c);
         }
-        s.push_str("</svg>\n");
-        s
+        f
+    }
+
+    /// The chart as SVG.
+    pub fn svg(&self) -> String {
+        self.figure().svg()
     }
 
     /// The chart as PNG.
     pub fn png(&self) -> Result<Vec<u8>, PngError> {
-        let (w, h) = (WIDTH as usize, HEIGHT as usize);
-        let mut px = vec![255u8; w * h * 3];
-        let mut fill = |x0: f64, y0: f64, x1: f64, y1: f64, c: [u8; 3]| {
-            let (xa, xb) = (x0.round().max(0.0) as usize, (x1.round() as usize).min(w));
-            let (ya, yb) = (y0.round().max(0.0) as usize, (y1.round() as usize).min(h));
-            for y in ya..yb {
-                for x in xa..xb {
-                    px[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&c);
-                }
-            }
-        };
-        let l = self.layout();
-        let right = LEFT + Self::plot_w();
-        let mut v = 0.0;
-        while v <= l.y_max + 1e-9 {
-            let y = Self::y_px(&l, v);
-            fill(LEFT, y, right, y + 1.0, GRID_RGB);
-            v += l.y_step;
-        }
-        for b in self.bars() {
-            fill(b.x, b.y, b.x + b.w, b.y + b.h, b.rgb);
-        }
-        let (m1, m2) = self.mean_lines_px();
-        for (y, c) in [(m1, ONE_WAY_RGB), (m2, BIDIRECTIONAL_RGB)] {
-            let mut x = LEFT;
-            while x < right {
-                fill(x, y - 1.0, (x + 8.0).min(right), y + 1.0, c);
-                x += 13.0;
-            }
-        }
-        let base = TOP + Self::plot_h();
-        fill(LEFT - 1.0, TOP, LEFT, base, AXIS_RGB);
-        fill(LEFT - 1.0, base, right, base + 1.0, AXIS_RGB);
-        let legend_x = LEFT + Self::plot_w() - 330.0;
-        for (y, c) in [(18.0, ONE_WAY_RGB), (40.0, BIDIRECTIONAL_RGB)] {
-            fill(legend_x, y, legend_x + 14.0, y + 14.0, c);
-        }
-        for (x, y, text, c) in self.labels() {
-            let mut cx = x;
-            for ch in text.chars() {
-                for (row, bits) in glyph(ch).iter().enumerate() {
-                    for col in 0..5 {
-                        if bits & (0x10 >> col) != 0 {
-                            let (gx, gy) = (cx + f64::from(col) * 2.0, y + row as f64 * 2.0);
-                            fill(gx, gy, gx + 2.0, gy + 2.0, c);
-                        }
-                    }
-                }
-                cx += 12.0;
-            }
-        }
-        encode_rgb(WIDTH, HEIGHT, &px)
+        self.figure().png()
     }
 }

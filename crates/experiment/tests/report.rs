@@ -139,7 +139,7 @@ import sys, xml.etree.ElementTree as ET
 root = ET.fromstring(sys.stdin.read())
 ns = "{http://www.w3.org/2000/svg}"
 fills = [r.get("fill") for r in root.iter(ns + "rect")]
-dashed = [l.get("stroke") for l in root.iter(ns + "line") if l.get("stroke-dasharray")]
+dashed = [l.get("stroke") for l in root.iter(ns + "polyline") if l.get("stroke-dasharray")]
 texts = [t.text for t in root.iter(ns + "text")]
 print(fills.count("#d62728"), fills.count("#1f77b4"), len(dashed), "|".join(texts))
 "##;
