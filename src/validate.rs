@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use hrc_config::ur10e_model;
-use hrc_replay::validate::{Episode, Outcome, Report, Settings, validate_log};
+use hrc_replay::validate::{Episode, Outcome, Report, Settings, point_at, validate_log};
 use hrc_twin::Scene;
 use hrc_twin::predictor::Predictor;
 use serde_json::json;
@@ -122,12 +122,8 @@ fn write_csv(path: &Path, e: &Episode) -> anyhow::Result<PathBuf> {
         f,
         "t_s,predicted_goal_error_m,actual_goal_error_m,predicted_object_clearance_m,actual_object_clearance_m,predicted_operator_distance_m,actual_operator_distance_m"
     )?;
-    let dt = match (e.predicted_path.first(), e.predicted_path.get(1)) {
-        (Some(a), Some(b)) => b.t_s - a.t_s,
-        _ => 1.0,
-    };
     for a in &e.actual_path {
-        let p = e.predicted_path.get(((a.t_s / dt).round().max(0.0) as usize).min(e.predicted_path.len().max(1) - 1));
+        let p = point_at(&e.predicted_path, a.t_s);
         writeln!(
             f,
             "{:.4},{},{},{},{},{},{}",

@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use hrc_config::{BodyPose, BodyTracker, CellConfig, Clearances, fill_obstacles};
+use hrc_config::{BodyTracker, CellConfig, Clearances, fill_obstacles};
 use hrc_control::body_sample;
 use hrc_msgs::{channels, hrc};
 use hrc_node::NodeContext;
@@ -107,12 +107,7 @@ impl BusObserver {
         }
         let bodies = &self.bodies;
         let clearance: Vec<f64> = self.cfg.obstacles.iter().map(|o| o.clearance_m).collect();
-        fill_obstacles(
-            &self.cfg,
-            &clearance,
-            |k| BodyPose { position: bodies[k].position, rotation: bodies[k].rotation(), velocity: bodies[k].velocity },
-            &mut self.obstacles,
-        );
+        fill_obstacles(&self.cfg, &clearance, |k| bodies[k].pose(), &mut self.obstacles);
         self.clearances.distances(&s.q_rad, &self.obstacles, &mut self.distances);
         for (m, d) in self.min_m.iter_mut().zip(&self.distances) {
             *m = m.min(*d);

@@ -116,6 +116,11 @@ impl BodyTracker {
         UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]))
     }
 
+    /// The pose and velocity as an obstacle is built from ([`crate::fill_obstacles`]).
+    pub fn pose(&self) -> crate::BodyPose {
+        crate::BodyPose { position: self.position, rotation: self.rotation(), velocity: self.velocity }
+    }
+
     /// Age of the newest sample at `now`, s (∞ before the first).
     pub fn age_s(&self, now: i64) -> f64 {
         self.last_utime.map_or(f64::INFINITY, |t| (now - t) as f64 * 1e-6)

@@ -30,8 +30,8 @@ use nalgebra::{Point3, Vector6};
 
 use hrc_cbf::{CbfController, CbfStatus, Obstacle, QpSolver, Relaxation, TaskSpec};
 use hrc_config::{
-    BodyPose, BodySample, BodyTracker, CellConfig, ClockOffsetError, SolverChoice, SourceClock, cbf_controller,
-    fill_obstacles, solver_for,
+    BodySample, BodyTracker, CellConfig, ClockOffsetError, SolverChoice, SourceClock, cbf_controller, fill_obstacles,
+    solver_for,
 };
 use hrc_kinematics::RobotModel;
 use hrc_msgs::hrc;
@@ -567,12 +567,7 @@ impl ControllerNode {
             }
         }
         let bodies = &self.bodies;
-        fill_obstacles(
-            &self.cfg,
-            &self.task.clearance_m,
-            |k| BodyPose { position: bodies[k].position, rotation: bodies[k].rotation(), velocity: bodies[k].velocity },
-            &mut self.obstacles,
-        );
+        fill_obstacles(&self.cfg, &self.task.clearance_m, |k| bodies[k].pose(), &mut self.obstacles);
         let stop = hrc::ControlStatus::FLAG_STATE_STALE
             | hrc::ControlStatus::FLAG_MOCAP_STALE
             | hrc::ControlStatus::FLAG_NONFINITE_INPUT

@@ -35,7 +35,7 @@
 use std::collections::VecDeque;
 use std::path::Path;
 
-use hrc_bus::log::{LogError, LogReader};
+use hrc_bus::log::LogError;
 use hrc_msgs::{AnyMessage, hrc};
 use hrc_twin::{Plant, PlantConfig, RobotDynamics, Scene, TwinError};
 
@@ -125,6 +125,37 @@ struct CommandRow {
     qd: [f64; 6],
 }
 
+/// Windows kept from a stream of them: every `stride`-th, the stride doubling (and every
+/// other window dropped) whenever more than [`MAX_WINDOWS`] are held.
+#[derive(Debug)]
+struct Sample {
+    windows: Vec<Window>,
+    stride: usize,
+    seen: usize,
+}
+
+impl Sample {
+    fn new() -> Self {
+        Sample { windows: Vec::new(), stride: 1, seen: 0 }
+    }
+
+    fn offer(&mut self, w: Window) {
+        self.seen += 1;
+        if !(self.seen - 1).is_multiple_of(self.stride) {
+            return;
+        }
+        self.windows.push(w);
+        if self.windows.len() > MAX_WINDOWS {
+            let mut k = 0;
+            self.windows.retain(|_| {
+                k += 1;
+                k % 2 == 1
+            });
+            self.stride *= 2;
+        }
+    }
+}
+
 /// Collects windows while the log streams by.
 struct Collector {
     /// The newest states, enough for a window and the latency before it.
@@ -135,12 +166,8 @@ struct Collector {
     motion: bool,
     /// States since the last window was cut.
     since_cut: usize,
-    fit: Vec<Window>,
-    held_out: Vec<Window>,
-    fit_stride: usize,
-    held_stride: usize,
-    fit_seen: usize,
-    held_seen: usize,
+    fit: Sample,
+    held_out: Sample,
     held_out_tasks: Vec<i64>,
     spacing: Vec<f64>,
     counts: (u64, u64, u64),
@@ -160,12 +187,8 @@ impl Collector {
             task_index: 0,
             motion: false,
             since_cut: 0,
-            fit: Vec::new(),
-            held_out: Vec::new(),
-            fit_stride: 1,
-            held_stride: 1,
-            fit_seen: 0,
-            held_seen: 0,
+            fit: Sample::new(),
+            held_out: Sample::new(),
             held_out_tasks: Vec::new(),
             spacing: Vec::new(),
             counts: (0, 0, 0),
@@ -259,44 +282,20 @@ impl Collector {
             return;
         }
         let w = Window { q0: s0.q, qd0: s0.qd, q: rows[1..].iter().map(|r| r.q).collect(), commands };
-        let (list, stride, seen) = if held_out(self.task_index) {
-            (&mut self.held_out, &mut self.held_stride, &mut self.held_seen)
-        } else {
-            (&mut self.fit, &mut self.fit_stride, &mut self.fit_seen)
-        };
-        *seen += 1;
-        if (*seen - 1) % *stride != 0 {
-            return;
-        }
-        list.push(w);
-        if list.len() > MAX_WINDOWS {
-            // Keep every other one and take half as many from now on.
-            let mut k = 0;
-            list.retain(|_| {
-                k += 1;
-                k % 2 == 1
-            });
-            *stride *= 2;
-        }
+        if held_out(self.task_index) { self.held_out.offer(w) } else { self.fit.offer(w) }
     }
 }
 
 /// Reads the windows of the log at `path` (streamed; a damaged log salvaged).
 pub fn windows(path: &Path, progress: &mut dyn FnMut(u64, u64)) -> Result<Windows, CalibrateError> {
-    let mut reader = LogReader::salvaging(path)?;
     let mut c = Collector::new();
-    let mut last = 0;
-    while let Some(event) = reader.next_event()? {
+    crate::stream(path, progress, |event| {
         if let Ok(m) = AnyMessage::decode(&event.channel, &event.data) {
             c.on_message(&m);
         }
-        let (at, total) = reader.progress();
-        if at - last >= 1 << 20 {
-            last = at;
-            progress(at, total);
-        }
-    }
-    let (fit, held) = (c.fit.len(), c.held_out.len());
+        Ok::<(), CalibrateError>(())
+    })?;
+    let (fit, held) = (c.fit.windows.len(), c.held_out.windows.len());
     if fit < 4 || held < 1 {
         return Err(CalibrateError::TooLittle {
             fit,
@@ -308,7 +307,7 @@ pub fn windows(path: &Path, progress: &mut dyn FnMut(u64, u64)) -> Result<Window
     }
     c.spacing.sort_by(f64::total_cmp);
     let period_s = c.spacing.get(c.spacing.len() / 2).copied().unwrap_or(hrc_twin::plant::UR_PERIOD_S);
-    Ok(Windows { fit: c.fit, held_out: c.held_out, held_out_tasks: c.held_out_tasks, period_s })
+    Ok(Windows { fit: c.fit.windows, held_out: c.held_out.windows, held_out_tasks: c.held_out_tasks, period_s })
 }
 
 /// The replay error of a set of windows under some dynamics.

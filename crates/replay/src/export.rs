@@ -17,7 +17,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-use hrc_bus::log::{LogError, LogReader};
+use hrc_bus::log::LogError;
 use hrc_msgs::{AnyMessage, ChannelError};
 
 /// Why a log could not be exported.
@@ -79,7 +79,6 @@ impl ExportReport {
 /// Writes the log at `log` as MCAP to `out`, overwriting it; `progress` is called now and
 /// then with (bytes of the log read, bytes in all).
 pub fn export_mcap(log: &Path, out: &Path, progress: &mut dyn FnMut(u64, u64)) -> Result<ExportReport, ExportError> {
-    let mut reader = LogReader::salvaging(log)?;
     let partial = partial_path(out);
     let output = |source| ExportError::Output { path: partial.clone(), source };
     let file = File::create(&partial).map_err(output)?;
@@ -89,22 +88,20 @@ pub fn export_mcap(log: &Path, out: &Path, progress: &mut dyn FnMut(u64, u64)) -
         .library(concat!("hrc ", env!("CARGO_PKG_VERSION")));
     let result = (|| {
         let mut writer = options.create(BufWriter::new(file))?;
-        let mut report = ExportReport { log_bytes: reader.progress().1, ..ExportReport::default() };
+        let mut report = ExportReport::default();
         // Channel name → MCAP channel id, added when first seen.
         let mut ids: BTreeMap<String, u16> = BTreeMap::new();
         let mut json = String::new();
-        let mut last_progress = 0u64;
-        while let Some(event) = reader.next_event()? {
-            report.events += 1;
+        let streamed = crate::stream(log, progress, |event| {
             let message = match AnyMessage::decode(&event.channel, &event.data) {
                 Ok(m) => m,
                 Err(ChannelError::UnknownChannel(_)) => {
                     *report.unknown_channels.entry(event.channel).or_default() += 1;
-                    continue;
+                    return Ok(());
                 }
                 Err(_) => {
                     *report.undecodable.entry(event.channel).or_default() += 1;
-                    continue;
+                    return Ok(());
                 }
             };
             let id = match ids.get(&event.channel) {
@@ -126,19 +123,13 @@ pub fn export_mcap(log: &Path, out: &Path, progress: &mut dyn FnMut(u64, u64)) -
             };
             writer.write_to_known_channel(&header, json.as_bytes())?;
             *report.exported.entry(event.channel).or_default() += 1;
-            let (done, total) = reader.progress();
-            if done - last_progress >= 1 << 20 {
-                last_progress = done;
-                progress(done, total);
-            }
-        }
+            Ok::<(), ExportError>(())
+        })?;
         writer.finish()?;
-        let damage = reader.damage();
-        report.damaged_regions = damage.regions.len() as u64;
-        report.bytes_skipped = damage.bytes_skipped;
-        for (offset, e) in &damage.regions {
-            tracing::warn!(offset, "skipped a damaged stretch of the log: {e}");
-        }
+        report.events = streamed.events;
+        report.damaged_regions = streamed.damaged_regions;
+        report.bytes_skipped = streamed.bytes_skipped;
+        report.log_bytes = streamed.log_bytes;
         Ok(report)
     })();
     let mut report = match result {
@@ -155,7 +146,6 @@ pub fn export_mcap(log: &Path, out: &Path, progress: &mut dyn FnMut(u64, u64)) -
     };
     std::fs::rename(&partial, out).map_err(|source| ExportError::Output { path: out.to_owned(), source })?;
     report.mcap_bytes = std::fs::metadata(out).map(|m| m.len()).unwrap_or(0);
-    progress(report.log_bytes, report.log_bytes);
     Ok(report)
 }
 

@@ -34,8 +34,8 @@
 
 use std::path::Path;
 
-use hrc_bus::log::{LogError, LogReader};
-use hrc_config::{BodyPose, CellConfig, Clearances, fill_obstacles};
+use hrc_bus::log::LogError;
+use hrc_config::{Clearances, fill_obstacles};
 use hrc_msgs::{AnyMessage, ChannelError, hrc};
 use hrc_twin::predictor::{PredictError, PredictionSpec, Predictor, TracePoint, Traced};
 use hrc_twin::twin_node::TwinSync;
@@ -65,21 +65,6 @@ pub struct Outcome {
     pub success: bool,
 }
 
-/// A point of a recorded path.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ActualPoint {
-    /// Time since the snapshot (the newest state before the task), s.
-    pub t_s: f64,
-    /// Tool centre point, world frame, m.
-    pub tcp_m: [f64; 3],
-    /// Distance from the goal, m.
-    pub goal_error_m: f64,
-    /// Smallest arm–object surface distance, m.
-    pub object_distance_m: f64,
-    /// Arm–operator surface distance, m.
-    pub operator_distance_m: f64,
-}
-
 /// One motion episode.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Episode {
@@ -101,8 +86,9 @@ pub struct Episode {
     pub tcp_rms_error_m: Option<f64>,
     /// The predicted path, one point per control period (empty without a prediction).
     pub predicted_path: Vec<TracePoint>,
-    /// The recorded path, one point per state in the window.
-    pub actual_path: Vec<ActualPoint>,
+    /// The recorded path, one point per state in the window (time since the newest
+    /// state before the task).
+    pub actual_path: Vec<TracePoint>,
 }
 
 /// What a validation read and found.
@@ -194,7 +180,6 @@ struct Open {
 /// Replays a log into the twin's view of the cell and validates each motion episode.
 pub struct Validator<'p> {
     predictor: &'p Predictor,
-    cfg: CellConfig,
     settings: Settings,
     sync: TwinSync,
     clearances: Clearances,
@@ -222,16 +207,15 @@ impl<'p> Validator<'p> {
         if !(settings.horizon_s.is_finite() && settings.horizon_s > 0.0 && settings.horizon_s <= max) {
             return Err(ValidateError::Horizon { value: settings.horizon_s, max });
         }
-        let cfg = predictor.config().clone();
+        let cfg = predictor.config();
         let n = cfg.tracked_bodies().count();
         let clearance_m = cfg.obstacles.iter().map(|o| o.clearance_m).collect();
         Ok(Validator {
             predictor,
-            sync: TwinSync::new(&cfg),
+            sync: TwinSync::new(cfg),
             clearances: Clearances::new(predictor.robot_model().clone()),
             obstacles: Vec::with_capacity(n),
             distances: Vec::with_capacity(n),
-            cfg,
             settings,
             last_state_time_s: None,
             clearance_m,
@@ -301,7 +285,7 @@ impl<'p> Validator<'p> {
             actual_path: Vec::new(),
         };
         let mut tolerance_m = t.goal_tolerance_m;
-        episode.predicted = match hrc_control::task_from_msg(&self.cfg, t) {
+        episode.predicted = match hrc_control::task_from_msg(self.predictor.config(), t) {
             Err(e) => Err(format!("the task rules reject it: {}", e.reason)),
             Ok(task) => {
                 tolerance_m = task.tolerance_m;
@@ -349,18 +333,13 @@ impl<'p> Validator<'p> {
         if bodies.iter().any(|b| b.last_utime.is_none()) {
             return;
         }
-        fill_obstacles(
-            &self.cfg,
-            &self.clearance_m,
-            |k| BodyPose { position: bodies[k].position, rotation: bodies[k].rotation(), velocity: bodies[k].velocity },
-            &mut self.obstacles,
-        );
+        fill_obstacles(self.predictor.config(), &self.clearance_m, |k| bodies[k].pose(), &mut self.obstacles);
         self.clearances.distances(&s.q_rad, &self.obstacles, &mut self.distances);
         let tcp_m = self.clearances.tcp_world_m();
         let goal_error_m = distance(&tcp_m, &open.episode.goal_m);
         let operator_distance_m = self.distances.first().copied().unwrap_or(f64::INFINITY);
         let object_distance_m = self.distances.iter().skip(1).copied().fold(f64::INFINITY, f64::min);
-        open.episode.actual_path.push(ActualPoint { t_s, tcp_m, goal_error_m, object_distance_m, operator_distance_m });
+        open.episode.actual_path.push(TracePoint { t_s, tcp_m, goal_error_m, object_distance_m, operator_distance_m });
         let a = &mut open.episode.actual;
         a.final_error_m = goal_error_m;
         if a.reached {
@@ -406,23 +385,22 @@ fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt()
 }
 
-/// RMS of the distance between the recorded tool and the predicted one at the same time
-/// (the predicted path sampled at its own period, held at its last point).
-fn rms_path_error(predicted: &[TracePoint], actual: &[ActualPoint]) -> Option<f64> {
-    let (first, last) = (predicted.first()?, predicted.last()?);
-    let dt = if predicted.len() > 1 { (last.t_s - first.t_s) / (predicted.len() - 1) as f64 } else { 1.0 };
-    if actual.is_empty() {
-        return None;
-    }
-    let sum: f64 = actual
+/// The point of a traced path nearest `t_s` (the path sampled at its own period, held at
+/// its last point after it ends); `None` for an empty path.
+pub fn point_at(path: &[TracePoint], t_s: f64) -> Option<&TracePoint> {
+    let (first, last) = (path.first()?, path.last()?);
+    let dt = if path.len() > 1 { (last.t_s - first.t_s) / (path.len() - 1) as f64 } else { 1.0 };
+    let k = ((t_s - first.t_s) / dt).round().max(0.0) as usize;
+    path.get(k.min(path.len() - 1))
+}
+
+/// RMS of the distance between the recorded tool and the predicted one at the same time.
+fn rms_path_error(predicted: &[TracePoint], actual: &[TracePoint]) -> Option<f64> {
+    let squares: Vec<f64> = actual
         .iter()
-        .map(|a| {
-            let k = ((a.t_s - first.t_s) / dt).round().max(0.0) as usize;
-            let p = &predicted[k.min(predicted.len() - 1)];
-            distance(&p.tcp_m, &a.tcp_m).powi(2)
-        })
-        .sum();
-    Some((sum / actual.len() as f64).sqrt())
+        .map(|a| point_at(predicted, a.t_s).map(|p| distance(&p.tcp_m, &a.tcp_m).powi(2)))
+        .collect::<Option<_>>()?;
+    (!squares.is_empty()).then(|| (squares.iter().sum::<f64>() / squares.len() as f64).sqrt())
 }
 
 /// Validates every motion episode of the log at `path`: streamed, a damaged log salvaged
@@ -436,12 +414,9 @@ pub fn validate_log(
     progress: &mut dyn FnMut(u64, u64),
 ) -> Result<Report, ValidateError> {
     let mut v = Validator::new(predictor, settings)?;
-    let mut reader = LogReader::salvaging(path)?;
-    let (mut events, mut foreign, mut undecodable) = (0u64, 0u64, 0u64);
+    let (mut foreign, mut undecodable) = (0u64, 0u64);
     let mut found: std::collections::BTreeMap<String, u64> = std::collections::BTreeMap::new();
-    let mut last_progress = 0;
-    while let Some(event) = reader.next_event()? {
-        events += 1;
+    let streamed = crate::stream(path, progress, |event| {
         if found.len() < 64 || found.contains_key(&event.channel) {
             *found.entry(event.channel.clone()).or_default() += 1;
         }
@@ -450,18 +425,14 @@ pub fn validate_log(
             Err(ChannelError::UnknownChannel(_)) => foreign += 1,
             Err(_) => undecodable += 1,
         }
-        let (at, total) = reader.progress();
-        if at - last_progress >= 1 << 20 {
-            last_progress = at;
-            progress(at, total);
-        }
-    }
+        Ok::<(), ValidateError>(())
+    })?;
     let (states, frames, tasks) = (v.report.states, v.report.mocap_frames, v.report.tasks);
     let mut missing = Vec::new();
     if states == 0 {
         missing.push("robot state (HRC_UR10E_STATE)");
     }
-    if frames == 0 && v.cfg.tracked_bodies().next().is_some() {
+    if frames == 0 && predictor.config().tracked_bodies().next().is_some() {
         missing.push("mocap (HRC_MOCAP)");
     }
     if tasks == 0 {
@@ -475,16 +446,11 @@ pub fn validate_log(
         });
     }
     let mut report = v.finish(done);
-    report.events = events;
+    report.events = streamed.events;
     report.foreign_events = foreign;
     report.undecodable = undecodable;
-    let damage = reader.damage();
-    report.damaged_regions = damage.regions.len() as u64;
-    report.bytes_skipped = damage.bytes_skipped;
-    report.log_bytes = reader.progress().1;
-    for (offset, e) in &damage.regions {
-        tracing::warn!(offset, "skipped a damaged stretch of the log: {e}");
-    }
-    progress(report.log_bytes, report.log_bytes);
+    report.damaged_regions = streamed.damaged_regions;
+    report.bytes_skipped = streamed.bytes_skipped;
+    report.log_bytes = streamed.log_bytes;
     Ok(report)
 }

@@ -316,10 +316,7 @@ impl Plant {
     /// A joint-velocity command arriving now; it takes effect after the latency and
     /// holds for `valid_for_s` (then zero velocity, as the robot's own watchdog does).
     pub fn command(&mut self, qd_radps: [f64; 6], valid_for_s: f64) {
-        let now = self.time_s();
-        let apply = now + self.cfg.latency_s;
-        let qd = if qd_radps.iter().all(|v| v.is_finite()) { qd_radps } else { [0.0; 6] };
-        self.pending.push_back((apply, apply + valid_for_s.max(0.0), qd));
+        self.command_at(qd_radps, valid_for_s, self.time_s());
     }
 
     /// Puts the arm at `q_rad`, `qd_radps` now, with no command pending or in force and
