@@ -56,6 +56,7 @@ pub fn calibration_of(f: &Fit) -> RobotCalibration {
         latency_s: f.latency_s.value,
         mass_scale: f.mass_scale.identified.then_some(f.mass_scale.value),
         damping_scale: f.damping_scale.identified.then_some(f.damping_scale.value),
+        servo_time_constant_s: f.servo_time_constant_s.identified.then_some(f.servo_time_constant_s.value),
     }
 }
 
@@ -85,7 +86,7 @@ pub fn run(args: &CalibrateArgs, quiet: bool) -> anyhow::Result<()> {
     let comment = format!(
         "The twin's model of the robot, fitted by hrc calibrate to {} ({} windows fitted, {} held out).\n\
          Held-out replay error: {:.2} mrad nominal, {:.2} mrad calibrated.\n\
-         Left out, nominal kept (the log does not identify them):{}{}",
+         Left out, nominal kept (the log does not identify them):{}{}{}",
         args.log.file_name().map_or_else(|| args.log.display().to_string(), |n| n.to_string_lossy().into_owned()),
         w.counts().0,
         w.counts().1,
@@ -93,6 +94,7 @@ pub fn run(args: &CalibrateArgs, quiet: bool) -> anyhow::Result<()> {
         f.held_out_error.1.joint_rms_rad * 1e3,
         if f.mass_scale.identified { "" } else { " mass_scale" },
         if f.damping_scale.identified { "" } else { " damping_scale" },
+        if f.servo_time_constant_s.identified { "" } else { " servo_time_constant_s" },
     );
     write_file(&args.out, &calibration.to_toml(&comment))?;
     let seconds = started.elapsed().as_secs_f64();
@@ -109,6 +111,7 @@ pub fn run(args: &CalibrateArgs, quiet: bool) -> anyhow::Result<()> {
                 "latency_s": parameter_json(&f.latency_s),
                 "mass_scale": parameter_json(&f.mass_scale),
                 "damping_scale": parameter_json(&f.damping_scale),
+                "servo_time_constant_s": parameter_json(&f.servo_time_constant_s),
             },
             "before": side(before, f.held_out_error.0.joint_rms_rad),
             "after": side(after, f.held_out_error.1.joint_rms_rad),
@@ -134,6 +137,7 @@ pub fn run(args: &CalibrateArgs, quiet: bool) -> anyhow::Result<()> {
     show("latency", &f.latency_s, " ms", 1e3);
     show("mass scale", &f.mass_scale, "", 1.0);
     show("damping scale", &f.damping_scale, "", 1.0);
+    show("servo response", &f.servo_time_constant_s, " ms", 1e3);
     let mm = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{:.1} mm", v * 1e3));
     println!(
         "held out       {} windows, {} episodes: replay error {:.2} → {:.2} mrad; tool-path RMS {} → {}; agreement {}/{} → {}/{}",

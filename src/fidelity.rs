@@ -30,7 +30,7 @@ pub struct FidelityArgs {
     #[arg(long, value_name = "FILE")]
     calibration: Option<PathBuf>,
     /// Execute every scene on one plant with this command latency, ms, instead of a small
-    /// random mismatch per scene (with --plant-mass-scale and --plant-damping-scale).
+    /// random mismatch per scene (with --plant-mass-scale, --plant-damping-scale and --plant-servo-ms).
     #[arg(long, value_name = "MS")]
     plant_latency_ms: Option<f64>,
     /// The fixed plant's link-mass factor (default 1).
@@ -39,6 +39,9 @@ pub struct FidelityArgs {
     /// The fixed plant's joint-damping factor (default 1).
     #[arg(long, value_name = "X", requires = "plant_latency_ms")]
     plant_damping_scale: Option<f64>,
+    /// The fixed plant's joint-servo time constant, ms (default 0: immediate).
+    #[arg(long, value_name = "MS", requires = "plant_latency_ms")]
+    plant_servo_ms: Option<f64>,
 }
 
 pub fn run(args: &FidelityArgs, quiet: bool) -> anyhow::Result<()> {
@@ -52,6 +55,7 @@ pub fn run(args: &FidelityArgs, quiet: bool) -> anyhow::Result<()> {
                 latency_s: ms * 1e-3,
                 mass_scale: args.plant_mass_scale.unwrap_or(1.0),
                 damping_scale: args.plant_damping_scale.unwrap_or(1.0),
+                servo_time_constant_s: args.plant_servo_ms.unwrap_or(0.0) * 1e-3,
             };
             d.validate().context("the fixed plant (--plant-*)")?;
             Some(d)
@@ -76,8 +80,8 @@ pub fn run(args: &FidelityArgs, quiet: bool) -> anyhow::Result<()> {
             "{}",
             serde_json::to_string_pretty(&json!({
                 "scenes": n, "seed": args.seed, "horizon_s": args.horizon,
-                "plant": plant.map(|d| json!({"latency_s": d.latency_s, "mass_scale": d.mass_scale, "damping_scale": d.damping_scale})),
-                "twin": {"latency_s": twin.latency_s, "mass_scale": twin.mass_scale, "damping_scale": twin.damping_scale},
+                "plant": plant.map(|d| dynamics_json(&d)),
+                "twin": dynamics_json(&twin),
                 "verdict_match": s.matched, "match_rate": s.matched as f64 / n as f64,
                 "predicted_feasible_executed_ok": s.confusion[0], "predicted_feasible_executed_failed": s.confusion[1],
                 "predicted_infeasible_executed_ok": s.confusion[2], "predicted_infeasible_executed_failed": s.confusion[3],
@@ -101,4 +105,12 @@ pub fn run(args: &FidelityArgs, quiet: bool) -> anyhow::Result<()> {
     println!("min clearance error   mean {:.1} mm, p95 {:.1} mm, max {:.1} mm", dc.1 * 1e3, dc.2 * 1e3, dc.3 * 1e3);
     println!("wall time             {:.1} s", started.elapsed().as_secs_f64());
     Ok(())
+}
+
+/// A robot's dynamics as the JSON report gives them.
+fn dynamics_json(d: &hrc_twin::RobotDynamics) -> serde_json::Value {
+    json!({
+        "latency_s": d.latency_s, "mass_scale": d.mass_scale, "damping_scale": d.damping_scale,
+        "servo_time_constant_s": d.servo_time_constant_s,
+    })
 }

@@ -42,11 +42,15 @@ pub struct ControllerArgs {
     /// QP solver.
     #[arg(long, value_enum, default_value_t = SolverArg::ActiveSet)]
     solver: SolverArg,
+    /// The robot's calibration (`hrc calibrate --out`): the tracking check allows for its
+    /// command latency (default: none).
+    #[arg(long, value_name = "FILE")]
+    calibration: Option<PathBuf>,
 }
 
-/// Loads the cell configuration from a file or the embedded default.
-/// The twin's model of the robot: a calibration file's (`hrc calibrate --out`), or the
-/// scene's nominal one.
+/// The robot's calibration: a calibration file's (`hrc calibrate --out`), or the
+/// scene's nominal one: the twin's model of the robot, and the command latency the
+/// controller's tracking check allows for.
 pub fn load_dynamics(path: Option<&PathBuf>) -> anyhow::Result<hrc_twin::RobotDynamics> {
     Ok(match path {
         Some(p) => {
@@ -58,6 +62,7 @@ pub fn load_dynamics(path: Option<&PathBuf>) -> anyhow::Result<hrc_twin::RobotDy
     })
 }
 
+/// Loads the cell configuration from a file or the embedded default.
 pub fn load_config(path: Option<&PathBuf>) -> anyhow::Result<CellConfig> {
     Ok(match path {
         Some(p) => {
@@ -70,7 +75,8 @@ pub fn load_config(path: Option<&PathBuf>) -> anyhow::Result<CellConfig> {
 
 pub fn run_controller(global: &Global, args: &ControllerArgs) -> anyhow::Result<()> {
     let cfg = load_config(args.config.as_ref())?;
-    let node = hrc_cell::cell::controller(&cfg, args.solver.choice(), Clock::Wall)?;
+    let latency_s = load_dynamics(args.calibration.as_ref())?.latency_s;
+    let node = hrc_cell::cell::controller(&cfg, args.solver.choice(), Clock::Wall, latency_s)?;
     let bus = global.open(None)?;
     eprintln!(
         "controller: {:?} solver, {} Hz, one QP per {} on {} (Ctrl-C stops)",
@@ -115,6 +121,10 @@ pub struct SimArgs {
     /// Factor on joint damping (model mismatch).
     #[arg(long, default_value_t = 1.0)]
     damping_scale: f64,
+    /// Time constant of the joints' response to a velocity command, ms (first-order lag;
+    /// 0: immediate).
+    #[arg(long, default_value_t = 0.0)]
+    servo_ms: f64,
     /// Noise seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -183,6 +193,7 @@ pub fn run_sim_node(global: &Global, args: &SimArgs) -> anyhow::Result<()> {
         noise_qd_radps: args.noise_qd,
         mass_scale: args.mass_scale,
         damping_scale: args.damping_scale,
+        servo_time_constant_s: args.servo_ms * 1e-3,
         seed: args.seed,
         period_s: hrc_twin::plant::UR_PERIOD_S,
     };

@@ -131,7 +131,8 @@ pub fn run(global: &Global, args: &ReachArgs) -> anyhow::Result<()> {
         }
     }));
     let mut c = Composition::new(bus.key.clone());
-    c.add(hrc_cell::cell::controller(&cfg, args.solver.choice(), Clock::Wall)?);
+    // The plant is ideal: its commands take effect at once.
+    c.add(hrc_cell::cell::controller(&cfg, args.solver.choice(), Clock::Wall, 0.0)?);
     c.add(sim);
     let mut reports = c.run(&lcm, &shutdown)?;
     let Some(NodeReport::Sim(sim)) = reports.take(NodeKind::Sim) else { bail!("the simulated robot did not report") };

@@ -37,9 +37,10 @@ pub struct UpArgs {
     /// Cell configuration (default: the embedded config/cell.toml).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
-    /// The twin's model of the robot fitted to a log (`hrc calibrate --out FILE`;
-    /// default: the scene's nominal model). A cell file gives it as `[cell] calibration`.
-    /// (`--calibration` is the mocap's.)
+    /// The robot's calibration fitted to a log (`hrc calibrate --out FILE`; default: the
+    /// scene's nominal model): the twin's model of the robot, and the command latency the
+    /// controller's tracking check allows for. A cell file gives it as `[cell]
+    /// calibration`. (`--calibration` is the mocap's.)
     #[arg(long, value_name = "FILE")]
     twin_calibration: Option<PathBuf>,
     /// A cell file (see config/cell-ur10e.toml): which nodes run here, the robot's and
@@ -268,7 +269,7 @@ pub fn run(global: &Global, args: &UpArgs) -> anyhow::Result<()> {
         Some(f) => f.cell.calibration.clone(),
         None => args.twin_calibration.clone(),
     };
-    opts.twin_dynamics = crate::nodes::load_dynamics(calibration.as_ref())?;
+    opts.robot_dynamics = crate::nodes::load_dynamics(calibration.as_ref())?;
     opts.sink = sink;
     opts.scripted = scripted;
     opts.transcript = transcript;

@@ -24,7 +24,7 @@ fn task(id: i64, goal: [f64; 3]) -> hrc::ActiveTask {
 /// The controller node with `goal` as its task.
 fn controller(goal: [f64; 3], clock: Clock) -> hrc_cell::nodes::Controller {
     let cfg = CellConfig::default_cell().expect("valid");
-    let mut c = hrc_cell::cell::controller(&cfg, SolverChoice::ActiveSet, clock).expect("controller");
+    let mut c = hrc_cell::cell::controller(&cfg, SolverChoice::ActiveSet, clock, 0.0).expect("controller");
     c.node.on_task(&task(1, goal)).expect("valid task");
     c
 }

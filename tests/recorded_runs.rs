@@ -97,7 +97,9 @@ fn record_goals(dir: &Path, port: u16, plant_cfg: PlantConfig, goals: &[[f64; 3]
         }
     }));
     let mut c = Composition::new(None);
-    c.add(hrc_cell::cell::controller(&cfg, hrc_config::SolverChoice::ActiveSet, Clock::Wall).expect("controller"));
+    // The cell before its calibration: the controller knows no latency.
+    let ctl = hrc_cell::cell::controller(&cfg, hrc_config::SolverChoice::ActiveSet, Clock::Wall, 0.0);
+    c.add(ctl.expect("controller"));
     c.add(sim);
     c.run(&lcm, &shutdown).expect("the run");
     std::thread::sleep(Duration::from_millis(400));
@@ -116,9 +118,7 @@ fn twin() -> Predictor {
 #[test]
 fn validation_reads_back_what_a_mismatched_plant_did_and_sees_the_twin_stray_from_it() {
     let dir = util::tempdir("mismatch");
-    let mismatch =
-        PlantConfig { latency_s: 0.04, mass_scale: 1.3, damping_scale: 3.0, seed: 7, ..PlantConfig::ideal() };
-    let (log, truth) = record(&dir, 17711, mismatch);
+    let (log, truth) = record(&dir, 17711, mismatch());
     let twin = twin();
     let mut seen: Vec<Episode> = Vec::new();
     let report = validate_log(&log, &twin, Settings { horizon_s: 10.0 }, &mut |e| seen.push(e.clone()), &mut |_, _| {})
@@ -205,9 +205,17 @@ fn a_log_without_mocap_or_tasks_names_what_is_missing_and_a_cut_log_is_salvaged(
     let _ = std::fs::remove_dir_all(dir);
 }
 
-/// The mismatch the calibration tests give the plant.
+/// The mismatch the tests give the plant: 40 ms of latency, a joint servo of 20 ms, masses
+/// ×1.3, damping ×3.
 fn mismatch() -> PlantConfig {
-    PlantConfig { latency_s: 0.04, mass_scale: 1.3, damping_scale: 3.0, seed: 7, ..PlantConfig::ideal() }
+    PlantConfig {
+        latency_s: 0.04,
+        servo_time_constant_s: 0.02,
+        mass_scale: 1.3,
+        damping_scale: 3.0,
+        seed: 7,
+        ..PlantConfig::ideal()
+    }
 }
 
 fn hrc(args: &[&str]) -> std::process::Output {
@@ -215,7 +223,7 @@ fn hrc(args: &[&str]) -> std::process::Output {
 }
 
 #[test]
-fn calibration_recovers_the_latency_it_was_given_and_lowers_the_held_out_error() {
+fn calibration_recovers_the_latency_and_servo_response_it_was_given_and_lowers_the_held_out_error() {
     let dir = util::tempdir("calibrate");
     let (log, _) = record(&dir, 17714, mismatch());
     let w = hrc_replay::calibrate::windows(&log, &mut |_, _| {}).expect("windows");
@@ -224,7 +232,9 @@ fn calibration_recovers_the_latency_it_was_given_and_lowers_the_held_out_error()
     assert!(fit_windows >= 4 && held_windows >= 1, "{:?}", w.counts());
     assert_eq!(w.held_out_tasks, [3], "the third motion is held out");
     let fit = hrc_replay::calibrate::fit(&Scene::Shipped, &w).expect("fit");
-    assert!(fit.latency_s.identified && (fit.latency_s.value - 0.04).abs() <= 0.002, "{fit:#?}");
+    assert!(fit.latency_s.identified && (fit.latency_s.value - 0.04).abs() <= 0.003, "{fit:#?}");
+    let tau = fit.servo_time_constant_s;
+    assert!(tau.identified && (tau.value - 0.02).abs() <= 0.004, "{fit:#?}");
     // A velocity servo hides the joint damping, and its integral action the masses: the
     // log cannot tell them, and the fit says so.
     assert!(!fit.damping_scale.identified && fit.damping_scale.value == 1.0, "{fit:#?}");
@@ -240,6 +250,7 @@ fn calibration_recovers_the_latency_it_was_given_and_lowers_the_held_out_error()
     let latency = &v["parameters"]["latency_s"];
     assert_eq!(latency["identified"], true, "{v}");
     assert!((latency["value"].as_f64().expect("a value") - fit.latency_s.value).abs() <= 0.002, "{v}");
+    assert_eq!(v["parameters"]["servo_time_constant_s"]["identified"], true, "{v}");
     assert_eq!(v["parameters"]["damping_scale"]["identified"], false, "{v}");
     assert_eq!(v["parameters"]["mass_scale"]["identified"], false, "{v}");
     let (b, a) = (v["before"]["tcp_rms_error_m"].as_f64(), v["after"]["tcp_rms_error_m"].as_f64());
@@ -247,7 +258,8 @@ fn calibration_recovers_the_latency_it_was_given_and_lowers_the_held_out_error()
     assert_eq!(v["after"]["agreement"], serde_json::json!({"matched": 1, "total": 1}), "{v}");
     let text = std::fs::read_to_string(&file).expect("the calibration file");
     let cal = hrc_config::RobotCalibration::from_toml(&text, "twin.toml").expect("reads back");
-    assert!((cal.latency_s - 0.04).abs() <= 0.002 && cal.damping_scale.is_none() && cal.mass_scale.is_none(), "{text}");
+    assert!((cal.latency_s - 0.04).abs() <= 0.003 && cal.damping_scale.is_none() && cal.mass_scale.is_none(), "{text}");
+    assert!(cal.servo_time_constant_s.is_some_and(|t| (t - 0.02).abs() <= 0.004), "{text}");
     let again = hrc(&["-q", "calibrate", &log.display().to_string(), "--out", &file.display().to_string()]);
     assert_eq!(again.status.code(), Some(1), "an existing file is not overwritten");
     let out = hrc(&["validate", &log.display().to_string(), "--calibration", &file.display().to_string(), "--json"]);
@@ -276,21 +288,27 @@ fn calibration_recovers_the_latency_it_was_given_and_lowers_the_held_out_error()
     let _ = std::fs::remove_dir_all(dir);
 }
 
-/// Records a minute of a mismatched plant through 20 goals into `HRC_RECORD_OUT`
+/// Records a minute of a mismatched plant through 26 goals (about 62 s of motion) into `HRC_RECORD_OUT`
 /// (default: a temporary file), for the measurements of the calibration's closing note:
 /// `HRC_RECORD_OUT=minute.lcmlog cargo test --release --test recorded_runs -- --ignored`.
-/// `HRC_RECORD_PLANT=latency_ms,mass_scale,damping_scale` gives another plant than the
-/// tests' (40, 1.3, 3).
+/// `HRC_RECORD_PLANT=latency_ms,mass_scale,damping_scale[,servo_ms]` gives another plant
+/// than the tests'.
 #[test]
 #[ignore = "a minute of simulated motion; run by hand to measure"]
 fn record_a_minute_of_a_mismatched_plant() {
     let dir = util::tempdir("minute");
-    let goals: Vec<[f64; 3]> = (0..20).map(|i| GOALS[i % GOALS.len()]).collect();
+    let goals: Vec<[f64; 3]> = (0..26).map(|i| GOALS[i % GOALS.len()]).collect();
     let plant = match std::env::var("HRC_RECORD_PLANT") {
         Ok(v) => {
             let x: Vec<f64> = v.split(',').map(|x| x.trim().parse().expect("a number")).collect();
-            assert_eq!(x.len(), 3, "HRC_RECORD_PLANT=latency_ms,mass_scale,damping_scale");
-            PlantConfig { latency_s: x[0] * 1e-3, mass_scale: x[1], damping_scale: x[2], ..mismatch() }
+            assert!((3..=4).contains(&x.len()), "HRC_RECORD_PLANT=latency_ms,mass_scale,damping_scale[,servo_ms]");
+            PlantConfig {
+                latency_s: x[0] * 1e-3,
+                mass_scale: x[1],
+                damping_scale: x[2],
+                servo_time_constant_s: x.get(3).copied().unwrap_or(0.0) * 1e-3,
+                ..mismatch()
+            }
         }
         Err(_) => mismatch(),
     };

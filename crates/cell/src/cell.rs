@@ -54,7 +54,7 @@ pub fn parts(
     twin: (usize, RobotDynamics),
     id_base: i64,
 ) -> Result<Parts, CellError> {
-    let (twin_threads, twin_dynamics) = twin;
+    let (twin_threads, robot_dynamics) = twin;
     // The simulated robot runs at the controller's period.
     plant_cfg.period_s = cfg.cbf.dt_s;
     let model = ur10e_model().map_err(|e| CellError::setup("robot model", e))?;
@@ -64,7 +64,7 @@ pub fn parts(
         model,
         twin_threads.max(1),
         SolverChoice::ActiveSet,
-        twin_dynamics,
+        robot_dynamics,
     )
     .map_err(|e| CellError::setup("twin", e))?;
     let job = scenario.job(&predictor).map_err(|e| CellError::setup("job", e))?;
@@ -83,10 +83,17 @@ pub fn parts(
     Ok(Parts { predictor, plant, decision: DecisionNode::new(machine, cfg.clone(), check) })
 }
 
-/// The live controller of a configuration, as a node.
-pub fn controller(cfg: &CellConfig, solver: SolverChoice, clock: Clock) -> Result<nodes::Controller, CellError> {
+/// The live controller of a configuration, as a node, for a robot whose commands take
+/// effect `command_latency_s` after they are computed (a calibration's latency).
+pub fn controller(
+    cfg: &CellConfig,
+    solver: SolverChoice,
+    clock: Clock,
+    command_latency_s: f64,
+) -> Result<nodes::Controller, CellError> {
     let model = ur10e_model().map_err(|e| CellError::setup("robot model", e))?;
-    let node = ControllerNode::new(cfg.clone(), model, solver).map_err(|e| CellError::setup("controller", e))?;
+    let mut node = ControllerNode::new(cfg.clone(), model, solver).map_err(|e| CellError::setup("controller", e))?;
+    node.set_command_latency(command_latency_s).map_err(|e| CellError::setup("controller", e))?;
     Ok(nodes::Controller { node, clock })
 }
 
@@ -132,8 +139,9 @@ pub struct CellOptions {
     pub mocap: Mocap,
     /// Worker threads of the twin.
     pub twin_threads: usize,
-    /// The twin's model of the robot (a calibration, or the nominal one).
-    pub twin_dynamics: RobotDynamics,
+    /// The robot as calibrated (or the nominal one): the twin's model of it, and the
+    /// command latency the controller's tracking check allows for.
+    pub robot_dynamics: RobotDynamics,
     /// The voice endpoint: request verification, limits, TLS.
     pub endpoint: EndpointConfig,
     /// Where the endpoint listens (bound by the caller, so errors come early).
@@ -171,7 +179,7 @@ impl CellOptions {
             robot: Robot::Sim { plant: PlantConfig::ideal(), pace: Pace::RealTime, rtde: None },
             mocap: Mocap::Sim,
             twin_threads: 2,
-            twin_dynamics: RobotDynamics::NOMINAL,
+            robot_dynamics: RobotDynamics::NOMINAL,
             endpoint,
             listener,
             sink: None,
@@ -204,7 +212,7 @@ pub fn compose(opts: CellOptions) -> Result<Composition, CellError> {
         robot,
         mocap,
         twin_threads,
-        twin_dynamics,
+        robot_dynamics,
         endpoint,
         listener,
         sink,
@@ -217,8 +225,9 @@ pub fn compose(opts: CellOptions) -> Result<Composition, CellError> {
         Robot::Sim { plant, pace, .. } => (plant.clone(), *pace),
         Robot::Ur(_) => (PlantConfig::ideal(), Pace::RealTime),
     };
+    let command_latency_s = robot_dynamics.latency_s;
     let Parts { predictor, plant, mut decision } =
-        parts(&scenario, mode, &cfg, &scene, plant_cfg, (twin_threads, twin_dynamics), hrc_bus::now_utime())?;
+        parts(&scenario, mode, &cfg, &scene, plant_cfg, (twin_threads, robot_dynamics), hrc_bus::now_utime())?;
     decision.require_nodes(true);
     let endpoint_addr = listener.local_addr().map_err(|e| CellError::setup("endpoint socket", e))?;
     let runs = |k: NodeKind| run.contains(&k);
@@ -227,7 +236,7 @@ pub fn compose(opts: CellOptions) -> Result<Composition, CellError> {
     }
     let mut c = Composition::new(key);
     if runs(NodeKind::Controller) {
-        c.add(controller(&cfg, SolverChoice::ActiveSet, Clock::Wall)?);
+        c.add(controller(&cfg, SolverChoice::ActiveSet, Clock::Wall, command_latency_s)?);
     }
     if runs(NodeKind::Twin) {
         c.add(nodes::Twin { predictor, clock: Clock::Wall });

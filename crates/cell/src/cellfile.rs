@@ -64,8 +64,8 @@ pub struct CellSection {
     pub mode: Option<String>,
     /// The MuJoCo scene of the twin (default: the shipped one).
     pub scene: Option<PathBuf>,
-    /// The twin's model of the robot fitted to a log (`hrc calibrate --out`; default:
-    /// the scene's nominal model).
+    /// The robot's calibration fitted to a log (`hrc calibrate --out`; default: the
+    /// scene's nominal model): the twin's model, the controller's command latency.
     pub calibration: Option<PathBuf>,
 }
 

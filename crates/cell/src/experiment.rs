@@ -80,6 +80,7 @@ impl Participant {
                 noise_qd_radps: 0.0,
                 mass_scale: u(0.95, 1.05),
                 damping_scale: u(0.8, 1.2),
+                servo_time_constant_s: 0.0,
                 seed,
                 period_s: hrc_twin::plant::UR_PERIOD_S,
             },
@@ -413,7 +414,7 @@ pub fn run_once(
         job_end: None,
     }));
     let mut c = Composition::new(None);
-    c.add(controller(cfg, SolverChoice::ActiveSet, Clock::State)?);
+    c.add(controller(cfg, SolverChoice::ActiveSet, Clock::State, RobotDynamics::NOMINAL.latency_s)?);
     c.add(nodes::Twin { predictor, clock: Clock::State });
     c.add(nodes::Voice { decision: None, endpoint: EndpointConfig::new(Some(verifier)), listener, sink: None });
     let mut sim = Sim::new(plant, nodes::sim_config(Pace::Simulated { t0_utime: T0 }, Some(timeout_s)));

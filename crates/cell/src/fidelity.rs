@@ -34,7 +34,8 @@ pub struct FidelitySettings {
     /// One plant for every scene (its latency, masses and damping) instead of a small
     /// random mismatch per scene; the scenes and the noise are drawn as without it.
     pub plant: Option<RobotDynamics>,
-    /// The twin's model of the robot (a calibration), or the nominal one.
+    /// The robot as calibrated, or the nominal one: the twin's model of it, and the
+    /// command latency the controller's tracking check allows for.
     pub twin: RobotDynamics,
 }
 
@@ -86,13 +87,13 @@ pub fn run_fidelity(
             noise_qd_radps: 1e-3,
             mass_scale: rng.range(0.9, 1.1),
             damping_scale: rng.range(0.7, 1.3),
+            servo_time_constant_s: 0.0,
             // A stream of its own: not the scenes', nor another scene's or seed's.
             seed: rng.seed(),
             period_s: cfg.cbf.dt_s,
         };
         if let Some(d) = settings.plant {
-            (plant_cfg.latency_s, plant_cfg.mass_scale, plant_cfg.damping_scale) =
-                (d.latency_s, d.mass_scale, d.damping_scale);
+            plant_cfg = plant_cfg.with_dynamics(d);
         }
         let bodies = vec![
             BodyState {
@@ -124,7 +125,8 @@ pub fn run_fidelity(
         for b in &bodies {
             plant.set_mocap_pose(&b.name, b.position_m, b.quaternion_wxyz).map_err(|e| CellError::setup("plant", e))?;
         }
-        let (executed_time_s, executed_clearance_m, contact) = execute(cfg, plant, goal, settings.horizon_s)?;
+        let (executed_time_s, executed_clearance_m, contact) =
+            execute(cfg, plant, goal, settings.horizon_s, settings.twin.latency_s)?;
         let predicted_clearance_m = p
             .rollout
             .min_distance_m
@@ -161,13 +163,14 @@ fn execute(
     plant: Plant,
     goal: [f64; 3],
     horizon_s: f64,
+    command_latency_s: f64,
 ) -> Result<(Option<f64>, f64, bool), CellError> {
     let lcm = Lcm::new(Some("memq://")).map_err(|e| CellError::setup("bus", e))?;
     let shutdown = Shutdown::new();
     let statuses = lcm
         .subscribe::<hrc::ControlStatus>(channels::CONTROL_STATUS, 1 << 12)
         .map_err(|e| CellError::setup("bus", e))?;
-    let mut ctl = controller(cfg, SolverChoice::ActiveSet, Clock::State)?;
+    let mut ctl = controller(cfg, SolverChoice::ActiveSet, Clock::State, command_latency_s)?;
     ctl.node.on_task(&hrc_control::position_task(1, goal, 0.01, 1.0)).map_err(|e| CellError::setup("task", e))?;
     let seen = Arc::new(Mutex::new(Execution { clearance_m: f64::INFINITY, ..Execution::default() }));
     let mut sim = Sim::new(plant, crate::nodes::sim_config(Pace::Simulated { t0_utime: T0 }, Some(horizon_s)));

@@ -214,9 +214,13 @@ pub struct ControllerNode {
     dropped: Option<String>,
     /// A fault that holds zero until the next task: its flag and why.
     fault: Option<(i32, String)>,
-    /// The latest commands, for the tracking check (a ring).
-    recent: [RecentCommand; RECENT_COMMANDS],
+    /// The latest commands, for the tracking check (a ring long enough for the grace
+    /// window after the latency, sized when the latency is set).
+    recent: Vec<RecentCommand>,
     recent_next: usize,
+    /// The robot's command latency, µs: a command shows in the measured velocity this
+    /// long after it was computed ([`ControllerNode::set_command_latency`]).
+    command_latency_us: i64,
     /// Since when a joint has been outside what was commanded, µs.
     tracking_off_since: Option<i64>,
 }
@@ -233,14 +237,22 @@ struct RecentCommand {
 /// States missing for longer than this drop the task, µs.
 const STATE_GAP_DROP_US: i64 = 1_000_000;
 
-/// Commands remembered for the tracking check: 128 ms at 500 Hz.
-const RECENT_COMMANDS: usize = 64;
+/// Commands the tracking check remembers at a control period of `dt_s` and a command
+/// latency of `latency_us`: the latency and the grace window after it, with 30 % to
+/// spare for states that come faster than the period (a ring that spans less than that
+/// would never let the check run).
+fn recent_commands(dt_s: f64, latency_us: i64) -> usize {
+    let span_s = (latency_us + TRACKING_GRACE_US) as f64 * 1e-6;
+    (1.3 * span_s / dt_s).ceil() as usize + 2
+}
 
-/// The measured velocity is compared with the commands of this window, µs.
+/// The measured velocity is compared with the commands of this window (after the
+/// command latency), µs.
 const TRACKING_WINDOW_US: i64 = 20_000;
 
-/// The tracking check runs only when every command of this window tracked a task (after
-/// a zero or a stop the robot ramps down at its own rate), µs.
+/// The tracking check runs only when every command of this window after the command
+/// latency, and of the latency itself, tracked a task (after a zero or a stop the robot
+/// ramps down at its own rate), µs.
 const TRACKING_GRACE_US: i64 = 100_000;
 
 /// Safety modes in which the robot has stopped itself (UR RTDE `safety_mode`).
@@ -298,6 +310,7 @@ impl ControllerNode {
     /// [`solver_for`]), holding position until a task arrives.
     pub fn new(cfg: CellConfig, model: RobotModel, solver: SolverChoice) -> Result<Self, crate::Error> {
         cfg.validate()?;
+        let dt_s = cfg.cbf.dt_s;
         let ctl = cbf_controller(&cfg, model)?;
         let solver_code = match solver {
             SolverChoice::Clarabel => hrc::ControlStatus::SOLVER_CLARABEL,
@@ -342,10 +355,29 @@ impl ControllerNode {
             robot_stopped: None,
             dropped: None,
             fault: None,
-            recent: [RecentCommand::default(); RECENT_COMMANDS],
+            recent: vec![RecentCommand::default(); recent_commands(dt_s, 0)],
             recent_next: 0,
+            command_latency_us: 0,
             tracking_off_since: None,
         })
+    }
+
+    /// Sets the robot's command latency (a calibration's `latency_s`, in `[0,
+    /// MAX_LATENCY_S]`), 0 until set. The tracking check then compares a measured
+    /// velocity with the commands computed from this long before it back to 20 ms
+    /// earlier, and waits for its grace window after the latency:
+    /// on a link that delays commands by 40 ms, a state shows what was commanded 40 ms
+    /// before it, and a check that ignored the delay took an arm following every
+    /// command for one that does not while it accelerated (it stopped a quarter of the
+    /// motions of `hrc fidelity --plant-latency-ms 40`). The bound and the time it may
+    /// be exceeded stay the configuration's.
+    pub fn set_command_latency(&mut self, latency_s: f64) -> Result<(), crate::Error> {
+        hrc_config::calibration::check_latency_s(latency_s)?;
+        self.command_latency_us = (latency_s * 1e6).round() as i64;
+        self.recent = vec![RecentCommand::default(); recent_commands(self.cfg.cbf.dt_s, self.command_latency_us)];
+        self.recent_next = 0;
+        self.tracking_off_since = None;
+        Ok(())
     }
 
     /// The task in force.
@@ -494,7 +526,7 @@ impl ControllerNode {
                 self.dropped = None;
                 self.fault = None;
                 self.tracking_off_since = None;
-                self.recent = [RecentCommand::default(); RECENT_COMMANDS];
+                self.recent.fill(RecentCommand::default());
                 Ok(())
             }
             Err(e) => {
@@ -639,10 +671,12 @@ impl ControllerNode {
     }
 
     /// The tracking check for a state measured at `sampled` (local µs): each joint's
-    /// velocity against the commands of the last [`TRACKING_WINDOW_US`]; outside them by
-    /// more than the bound for longer than allowed, a fault.
+    /// velocity against the commands computed from the command latency to
+    /// [`TRACKING_WINDOW_US`] more before it; outside them by more than the bound for
+    /// longer than allowed, a fault.
     fn check_tracking(&mut self, sampled: i64, qd: &Vector6<f64>) {
         let w = &self.cfg.watchdog;
+        let latency = self.command_latency_us;
         let mut lo = [f64::INFINITY; 6];
         let mut hi = [f64::NEG_INFINITY; 6];
         let mut in_window = 0;
@@ -651,10 +685,10 @@ impl ControllerNode {
         for c in self.recent.iter().filter(|c| c.utime != 0) {
             oldest = oldest.min(c.utime);
             let age = sampled - c.utime;
-            if (0..=TRACKING_GRACE_US).contains(&age) && !c.tracking {
+            if (0..=latency + TRACKING_GRACE_US).contains(&age) && !c.tracking {
                 grace_ok = false;
             }
-            if (0..=TRACKING_WINDOW_US).contains(&age) {
+            if (latency..=latency + TRACKING_WINDOW_US).contains(&age) {
                 in_window += 1;
                 for i in 0..6 {
                     lo[i] = lo[i].min(c.qd_radps[i]);
@@ -663,7 +697,7 @@ impl ControllerNode {
             }
         }
         // A whole grace window of tracking commands is needed to judge.
-        if !grace_ok || in_window == 0 || sampled - oldest < TRACKING_GRACE_US {
+        if !grace_ok || in_window == 0 || sampled - oldest < latency + TRACKING_GRACE_US {
             self.tracking_off_since = None;
             return;
         }
@@ -707,7 +741,7 @@ impl ControllerNode {
             qd_radps: qd.into(),
             tracking: reason == hrc::JointVelocityCommand::REASON_TRACKING,
         };
-        self.recent_next = (self.recent_next + 1) % RECENT_COMMANDS;
+        self.recent_next = (self.recent_next + 1) % self.recent.len();
         let c = &mut self.command;
         c.utime = now;
         c.seq += 1;

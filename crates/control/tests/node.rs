@@ -449,6 +449,62 @@ fn a_joint_that_does_not_follow_its_commands_stops_the_arm_until_the_next_task()
     assert_eq!(n.tick(t).0.reason, hrc::JointVelocityCommand::REASON_TRACKING);
 }
 
+/// An arm that moves at the velocity commanded `delay` periods before (plus `forged`
+/// rad/s on joint 1): a link with that command latency. The first period at which the
+/// tracking check stopped the arm, if it did.
+/// Where the TurtleBot stands in the latency test: between the arm and its goal.
+const TB_AT: [f64; 3] = [-0.65, -0.2, 0.1];
+fn follow_late(n: &mut ControllerNode, delay: usize, forged: f64, ticks: i64) -> Option<i64> {
+    let mut sent = std::collections::VecDeque::from(vec![[0.0; 6]; delay + 1]);
+    let mut q = HOME;
+    for k in 0..ticks {
+        let t = k * 2 * MS;
+        let mut measured = sent.pop_front().expect("delay + 1 commands");
+        measured[0] += forged;
+        for (q, qd) in q.iter_mut().zip(measured) {
+            *q += qd * 0.002;
+        }
+        n.on_state(&stamped(hrc::Ur10eState { qd_radps: measured, ..state(1 + k, q) }, t), t);
+        // The TurtleBot stands between the arm and its goal: the barrier brakes it.
+        n.on_mocap(
+            &stamped(hrc_control::mocap_frame(&[("turtlebot", TB_AT), ("operator_hand", [-1.35, 0.9, 0.3])]), t),
+            t,
+        );
+        let (cmd, status) = n.tick(t);
+        if status.flags & hrc::ControlStatus::FLAG_TRACKING_FAULT != 0 {
+            return Some(k);
+        }
+        sent.push_back(cmd.qd_radps);
+    }
+    None
+}
+
+#[test]
+fn the_tracking_check_allows_for_the_command_latency_it_is_given_and_no_more() {
+    // 40 ms late (20 periods): while the arm accelerates at the 40 rad/s² bound, the
+    // measured velocity trails the newest commands by up to 1.6 rad/s, and the barrier
+    // of the TurtleBot, braking an arm that answers 40 ms late, swings its joints.
+    let moving = |latency_s: Option<f64>, forged: f64| {
+        let mut n = node();
+        if let Some(l) = latency_s {
+            n.set_command_latency(l).expect("in range");
+        }
+        n.on_task(&task(1, [-0.6, -0.4, 0.1])).expect("valid");
+        follow_late(&mut n, 20, forged, 400)
+    };
+    assert!(moving(None, 0.0).is_some(), "a check that ignores the latency stops an arm that follows every command");
+    assert_eq!(moving(Some(0.04), 0.0), None, "the latency allowed for: no fault");
+    // Told 40 ms, an arm 1 rad/s off is still stopped: not before the grace window of
+    // latency + 100 ms (70 periods) has filled, and within 0.4 s.
+    let k = moving(Some(0.04), 1.0).expect("a forged joint still faults");
+    assert!((70..=200).contains(&k), "fault after {k} periods");
+    // Told a latency beyond what a calibration may state: refused, naming the field.
+    let mut n = node();
+    let e = n.set_command_latency(0.3).expect_err("out of range").to_string();
+    assert!(e.contains("calibration.latency_s"), "{e}");
+    assert!(n.set_command_latency(f64::NAN).is_err());
+}
+
 #[test]
 fn a_following_arm_ramping_down_after_a_stop_is_no_fault() {
     let mut n = node();

@@ -8,15 +8,25 @@
 //! compared with the logged ones period by period. The commands of the latency before a
 //! window are queued too, so that what is in flight at its start acts in it.
 //!
-//! **What is fitted** ([`RobotDynamics`]): the command latency (a scan in 5 ms steps to
-//! 0.2 s, refined to 1 ms), then the joint-damping factor (a golden-section search on its
-//! logarithm), then the latency again. The objective is the RMS joint error over the fit
-//! windows.
+//! **What is fitted** ([`RobotDynamics`]), the objective being the RMS joint error over
+//! the fit windows:
+//! 1. the command latency, with an immediate servo: a scan in 5 ms steps to 0.2 s,
+//!    refined to 1 ms;
+//! 2. the joint servo's response, the time constant τ of a first-order lag: a lag of τ
+//!    delays a ramp by τ, so τ and the latency trade along a valley of the objective
+//!    and only the corners of the command (starts, stops, a barrier braking) tell them
+//!    apart. The search therefore moves along the valley, keeping latency + τ: a grid
+//!    of τ from 0 to 160 ms, each with the sum scanned ±4 ms, then a golden-section
+//!    search between the best point's neighbours and the latency refined to 1 ms;
+//! 3. the joint-damping factor (a golden-section search on its logarithm), then the
+//!    latency again.
 //!
 //! **Identified or not.** A fitted parameter is identified when moving it off the fit
-//! (latency ±4 ms, damping ×/÷ 1.5) raises the objective by at least 2 % in both
-//! directions; otherwise the log does not tell it (a velocity servo hides its damping),
-//! it is reported as not identified and the calibration file leaves it out.
+//! (latency ±4 ms; damping ×/÷ 1.5; τ ×/÷ 1.5 ∓ 2 ms along the valley, the latency
+//! taking up the difference) raises the objective by at least 2 % in both directions;
+//! otherwise the log does not tell it (a velocity servo hides its damping), it is
+//! reported as not identified and the calibration file leaves it out. A servo response
+//! not identified leaves the whole delay to the latency.
 //!
 //! **The link masses are not fitted.** The robot's servo integrates its velocity error,
 //! which cancels a gravity-compensation error within a tenth of a second; a replay that
@@ -342,6 +352,7 @@ impl Replayer<'_> {
         }
         let Some((_, _, plant)) = self.plant.as_mut() else { unreachable!("built above") };
         plant.set_latency(d.latency_s)?;
+        plant.set_servo_time_constant(d.servo_time_constant_s)?;
         let (mut sum, mut n) = (0.0, 0usize);
         for w in windows {
             plant.reset_to(&w.q0, &w.qd0);
@@ -381,6 +392,8 @@ pub struct Fit {
     pub mass_scale: Fitted,
     /// The joint-damping factor.
     pub damping_scale: Fitted,
+    /// The time constant of the joints' response, s.
+    pub servo_time_constant_s: Fitted,
     /// The dynamics the twin takes: identified parameters fitted, the rest nominal.
     pub dynamics: RobotDynamics,
     /// Replay error of the fit windows, nominal and fitted.
@@ -394,6 +407,9 @@ pub struct Fit {
 /// Relative rise of the objective that makes a parameter identified.
 pub const IDENTIFIED_RISE: f64 = 0.02;
 
+/// Servo time constants tried first, s (each with the latency that keeps their sum).
+const SERVO_GRID_S: [f64; 8] = [0.0, 0.002, 0.005, 0.01, 0.02, 0.04, 0.08, 0.16];
+
 /// Fits the dynamics to the windows.
 pub fn fit(scene: &Scene, w: &Windows) -> Result<Fit, CalibrateError> {
     let mut r = Replayer { scene, period_s: w.period_s, plant: None, evaluations: 0 };
@@ -402,35 +418,124 @@ pub fn fit(scene: &Scene, w: &Windows) -> Result<Fit, CalibrateError> {
     let nominal_fit = r.error(windows, d)?;
     d.latency_s = scan_latency(&mut r, windows, d, 0.0, MAX_LATENCY_S, 0.005)?;
     d.latency_s = scan_latency(&mut r, windows, d, d.latency_s - 0.004, d.latency_s + 0.004, 0.001)?;
-    for _ in 0..2 {
-        d.damping_scale = golden(&mut r, windows, d, |d, v| RobotDynamics { damping_scale: v, ..d }, 0.2, 5.0)?;
-        d.latency_s = scan_latency(&mut r, windows, d, d.latency_s - 0.006, d.latency_s + 0.006, 0.001)?;
-    }
-    let best = r.error(windows, d)?.joint_rms_rad;
-    let mut rise = |a: RobotDynamics, b: RobotDynamics| -> Result<f64, CalibrateError> {
+    d = fit_servo(&mut r, windows, d)?;
+    let rise = |r: &mut Replayer<'_>, best: RobotDynamics, a: RobotDynamics, b: RobotDynamics| {
+        let best = r.error(windows, best)?.joint_rms_rad;
         let (ea, eb) = (r.error(windows, a)?.joint_rms_rad, r.error(windows, b)?.joint_rms_rad);
-        Ok(ea.min(eb) / best.max(1e-12) - 1.0)
+        Ok::<f64, CalibrateError>(ea.min(eb) / best.max(1e-12) - 1.0)
     };
+    // The damping, judged at its own fit; kept (and the delay fitted again with it) only
+    // if the log identifies it, so that the latency is never fitted to a damping the
+    // calibration then leaves out.
+    let damped = RobotDynamics {
+        damping_scale: golden(&mut r, windows, d, |d, v| RobotDynamics { damping_scale: v, ..d }, 0.2, 5.0)?,
+        ..d
+    };
+    let k = damped.damping_scale;
+    let s_damp = rise(
+        &mut r,
+        damped,
+        RobotDynamics { damping_scale: k / 1.5, ..damped },
+        RobotDynamics { damping_scale: k * 1.5, ..damped },
+    )?;
+    if s_damp >= IDENTIFIED_RISE {
+        d = fit_servo(&mut r, windows, damped)?;
+    }
     let s_lat = rise(
+        &mut r,
+        d,
         RobotDynamics { latency_s: (d.latency_s - 0.004).max(0.0), ..d },
         RobotDynamics { latency_s: d.latency_s + 0.004, ..d },
     )?;
-    let s_damp = rise(
-        RobotDynamics { damping_scale: d.damping_scale / 1.5, ..d },
-        RobotDynamics { damping_scale: d.damping_scale * 1.5, ..d },
-    )?;
+    // Along the valley: the latency takes up what the time constant gives away.
+    let tau = d.servo_time_constant_s;
+    let s_servo = rise(&mut r, d, along_valley(d, (tau / 1.5 - 0.002).max(0.0)), along_valley(d, tau * 1.5 + 0.002))?;
     let fitted = |value: f64, nominal: f64, sensitivity: f64| {
         let identified = sensitivity >= IDENTIFIED_RISE;
         Fitted { value: if identified { value } else { nominal }, identified, sensitivity: Some(sensitivity) }
     };
-    let latency_s = fitted(d.latency_s, 0.0, s_lat);
+    let mut latency_s = fitted(d.latency_s, 0.0, s_lat);
     let mass_scale = Fitted { value: 1.0, identified: false, sensitivity: None };
-    let damping_scale = fitted(d.damping_scale, 1.0, s_damp);
-    let dynamics =
-        RobotDynamics { latency_s: latency_s.value, mass_scale: mass_scale.value, damping_scale: damping_scale.value };
+    let damping_scale = fitted(k, 1.0, s_damp);
+    let servo_time_constant_s = fitted(tau, 0.0, s_servo);
+    if !servo_time_constant_s.identified {
+        // The servo left immediate: the latency alone stands for the delay.
+        latency_s.value = along_valley(d, 0.0).latency_s;
+    }
+    let dynamics = RobotDynamics {
+        latency_s: latency_s.value,
+        mass_scale: mass_scale.value,
+        damping_scale: damping_scale.value,
+        servo_time_constant_s: servo_time_constant_s.value,
+    };
     let fit_error = (nominal_fit, r.error(windows, dynamics)?);
     let held_out_error = (r.error(&w.held_out, RobotDynamics::NOMINAL)?, r.error(&w.held_out, dynamics)?);
-    Ok(Fit { latency_s, mass_scale, damping_scale, dynamics, fit_error, held_out_error, evaluations: r.evaluations })
+    Ok(Fit {
+        latency_s,
+        mass_scale,
+        damping_scale,
+        servo_time_constant_s,
+        dynamics,
+        fit_error,
+        held_out_error,
+        evaluations: r.evaluations,
+    })
+}
+
+/// `d` with the servo time constant `tau_s` and the latency that keeps their sum (to
+/// first order, a lag of τ delays a ramp by τ: the two trade along a valley of the
+/// objective), the latency kept within `[0, MAX_LATENCY_S]`.
+fn along_valley(d: RobotDynamics, tau_s: f64) -> RobotDynamics {
+    let sum = d.latency_s + d.servo_time_constant_s;
+    RobotDynamics { latency_s: (sum - tau_s).clamp(0.0, MAX_LATENCY_S), servo_time_constant_s: tau_s, ..d }
+}
+
+/// The servo time constant and latency that replay `windows` best, from `d` (its
+/// latency fitted with an immediate servo). First the grid [`SERVO_GRID_S`] along the
+/// valley, each with the sum scanned ±4 ms in 2 ms steps; then a golden-section search
+/// along the valley between the best point's neighbours, and the sum to 1 ms. The
+/// valley is narrow across (1 ms off the sum doubles the error) and the latency acts in
+/// whole physics steps, so a search along it at a sum 1 ms off settles τ several ms
+/// off: last, each latency in 1 ms steps within ±5 ms of that point gets its own
+/// golden-section search of τ within ±4 ms of what keeps the sum.
+fn fit_servo(r: &mut Replayer<'_>, windows: &[Window], d: RobotDynamics) -> Result<RobotDynamics, CalibrateError> {
+    let mut best = (f64::INFINITY, d, 0);
+    for (k, &tau) in SERVO_GRID_S.iter().enumerate() {
+        let mut c = along_valley(d, tau);
+        c.latency_s = scan_latency(r, windows, c, c.latency_s - 0.004, c.latency_s + 0.004, 0.002)?;
+        let e = r.error(windows, c)?.joint_rms_rad;
+        if e < best.0 {
+            best = (e, c, k);
+        }
+    }
+    let (mut e_best, mut d, k) = best;
+    if k == 0 {
+        d.latency_s = scan_latency(r, windows, d, d.latency_s - 0.003, d.latency_s + 0.003, 0.001)?;
+        return Ok(d);
+    }
+    let max_tau = hrc_config::calibration::MAX_SERVO_TIME_CONSTANT_S;
+    // Along the valley between the grid's neighbours of the best, then the sum to 1 ms.
+    let (lo, hi) = (SERVO_GRID_S[k - 1].max(0.001), SERVO_GRID_S.get(k + 1).copied().unwrap_or(max_tau));
+    d = along_valley(d, golden(r, windows, d, along_valley, lo, hi)?);
+    d.latency_s = scan_latency(r, windows, d, d.latency_s - 0.003, d.latency_s + 0.003, 0.001)?;
+    e_best = e_best.min(r.error(windows, d)?.joint_rms_rad);
+    let sum = d.latency_s + d.servo_time_constant_s;
+    let center_ms = (d.latency_s * 1e3).round() as i64;
+    for l_ms in center_ms - 5..=center_ms + 5 {
+        let latency_s = l_ms as f64 * 1e-3;
+        let (lo, hi) = ((sum - latency_s - 0.004).max(0.0005), (sum - latency_s + 0.004).min(max_tau));
+        if !(0.0..=MAX_LATENCY_S).contains(&latency_s) || hi <= lo {
+            continue;
+        }
+        let c = RobotDynamics { latency_s, ..d };
+        let tau = golden(r, windows, c, |d, v| RobotDynamics { servo_time_constant_s: v, ..d }, lo, hi)?;
+        let c = RobotDynamics { servo_time_constant_s: tau, ..c };
+        let e = r.error(windows, c)?.joint_rms_rad;
+        if e < e_best {
+            (e_best, d) = (e, c);
+        }
+    }
+    Ok(d)
 }
 
 /// The latency in `[from, to]` (within `[0, MAX_LATENCY_S]`) at `step` that replays

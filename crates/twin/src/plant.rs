@@ -1,7 +1,8 @@
 //! The simulated robot: a MuJoCo instance of the cell that plays the real UR10e.
 //!
 //! It is deliberately not the twin's model: link masses and joint damping can be scaled,
-//! commands arrive after a latency, and measurements carry noise, so that the twin's
+//! commands arrive after a latency and are followed through a lagging servo
+//! (`ServoLag`), and measurements carry noise, so that the twin's
 //! predictions can be checked against something that behaves differently. Commands go
 //! through the MJCF's velocity actuators, like speedj on the robot; a command that
 //! expires is replaced by zero velocity.
@@ -133,6 +134,10 @@ pub struct RobotDynamics {
     pub mass_scale: f64,
     /// Factor on every arm joint's damping.
     pub damping_scale: f64,
+    /// Time constant of the joint servo's response, s: the velocity the servo tracks
+    /// follows the command in force as a first-order lag (`ServoLag`); 0 follows it at
+    /// once.
+    pub servo_time_constant_s: f64,
 }
 
 impl From<&hrc_config::RobotCalibration> for RobotDynamics {
@@ -142,19 +147,25 @@ impl From<&hrc_config::RobotCalibration> for RobotDynamics {
             latency_s: c.latency_s,
             mass_scale: c.mass_scale.unwrap_or(1.0),
             damping_scale: c.damping_scale.unwrap_or(1.0),
+            servo_time_constant_s: c.servo_time_constant_s.unwrap_or(0.0),
         }
     }
 }
 
 impl RobotDynamics {
     /// The scene's own model: no latency, nominal masses and damping.
-    pub const NOMINAL: RobotDynamics = RobotDynamics { latency_s: 0.0, mass_scale: 1.0, damping_scale: 1.0 };
+    pub const NOMINAL: RobotDynamics =
+        RobotDynamics { latency_s: 0.0, mass_scale: 1.0, damping_scale: 1.0, servo_time_constant_s: 0.0 };
 
     /// Checks the ranges the plant and the twin take; the error names the field.
     pub fn validate(&self) -> Result<(), TwinError> {
         let bad = |field: &'static str, value: f64| TwinError::Config { field, value };
         if !(self.latency_s.is_finite() && (0.0..=1.0).contains(&self.latency_s)) {
             return Err(bad("latency_s", self.latency_s));
+        }
+        let tau = self.servo_time_constant_s;
+        if !(tau.is_finite() && (0.0..=hrc_config::calibration::MAX_SERVO_TIME_CONSTANT_S).contains(&tau)) {
+            return Err(bad("servo_time_constant_s", tau));
         }
         for (f, v) in [("mass_scale", self.mass_scale), ("damping_scale", self.damping_scale)] {
             if !(v.is_finite() && v > 0.1 && v < 10.0) {
@@ -178,6 +189,8 @@ pub struct PlantConfig {
     pub mass_scale: f64,
     /// Factor on joint damping (friction).
     pub damping_scale: f64,
+    /// Time constant of the joint servo's response, s (0: immediate).
+    pub servo_time_constant_s: f64,
     /// Seed of the noise.
     pub seed: u64,
     /// Control period, s: one [`Plant::step`], during which a command holds; a whole
@@ -194,6 +207,7 @@ impl PlantConfig {
             noise_qd_radps: 0.0,
             mass_scale: 1.0,
             damping_scale: 1.0,
+            servo_time_constant_s: 0.0,
             seed: 1,
             period_s: UR_PERIOD_S,
         }
@@ -213,9 +227,25 @@ impl PlantConfig {
         self.dynamics().validate()
     }
 
-    /// Its latency, masses and damping.
+    /// Its latency, masses, damping and servo response.
     pub fn dynamics(&self) -> RobotDynamics {
-        RobotDynamics { latency_s: self.latency_s, mass_scale: self.mass_scale, damping_scale: self.damping_scale }
+        RobotDynamics {
+            latency_s: self.latency_s,
+            mass_scale: self.mass_scale,
+            damping_scale: self.damping_scale,
+            servo_time_constant_s: self.servo_time_constant_s,
+        }
+    }
+
+    /// The plant of these dynamics (noise, seed and period kept).
+    pub fn with_dynamics(self, d: RobotDynamics) -> PlantConfig {
+        PlantConfig {
+            latency_s: d.latency_s,
+            mass_scale: d.mass_scale,
+            damping_scale: d.damping_scale,
+            servo_time_constant_s: d.servo_time_constant_s,
+            ..self
+        }
     }
 }
 
@@ -239,8 +269,9 @@ pub struct Plant {
     tcp_site: usize,
     pending: VecDeque<(f64, f64, [f64; 6])>,
     active: Option<(f64, [f64; 6])>,
-    /// The robot's joint velocity servo.
+    /// The robot's joint velocity servo, and its response to the command.
     servo: Servo,
+    lag: ServoLag,
     /// In a protective stop until this simulation time, s (`NEG_INFINITY`: not).
     protective_stop_until_s: f64,
     /// Physics steps per control period.
@@ -289,6 +320,7 @@ impl Plant {
         }
         data.forward();
         let noise = Seeded::new(cfg.seed);
+        let lag = ServoLag::new(cfg.servo_time_constant_s, data.model().ffi().opt.timestep);
         Ok(Plant {
             data,
             index,
@@ -296,6 +328,7 @@ impl Plant {
             pending: VecDeque::new(),
             active: None,
             servo: Servo::default(),
+            lag,
             protective_stop_until_s: f64::NEG_INFINITY,
             substeps,
             cfg,
@@ -319,8 +352,8 @@ impl Plant {
         self.command_at(qd_radps, valid_for_s, self.time_s());
     }
 
-    /// Puts the arm at `q_rad`, `qd_radps` now, with no command pending or in force and
-    /// the servo's integral cleared: the start of a window of a recorded run replayed
+    /// Puts the arm at `q_rad`, `qd_radps` now, with no command pending or in force, the
+    /// servo's integral cleared and its response settled at `qd_radps`: the start of a window of a recorded run replayed
     /// through the plant (`hrc calibrate`; the plant's clock runs on).
     pub fn reset_to(&mut self, q_rad: &[f64; 6], qd_radps: &[f64; 6]) {
         for i in 0..6 {
@@ -331,6 +364,7 @@ impl Plant {
         self.pending.clear();
         self.active = None;
         self.servo = Servo::default();
+        self.lag.settle(qd_radps);
         self.protective_stop_until_s = f64::NEG_INFINITY;
     }
 
@@ -339,6 +373,17 @@ impl Plant {
         let d = RobotDynamics { latency_s, ..self.cfg.dynamics() };
         d.validate()?;
         self.cfg.latency_s = latency_s;
+        Ok(())
+    }
+
+    /// Sets the joint servo's time constant (s, in `[0, MAX_SERVO_TIME_CONSTANT_S]`); its
+    /// response settles at the joints' velocity.
+    pub fn set_servo_time_constant(&mut self, time_constant_s: f64) -> Result<(), TwinError> {
+        let d = RobotDynamics { servo_time_constant_s: time_constant_s, ..self.cfg.dynamics() };
+        d.validate()?;
+        self.cfg.servo_time_constant_s = time_constant_s;
+        self.lag = ServoLag::new(time_constant_s, self.data.model().ffi().opt.timestep);
+        self.lag.settle(&self.true_qd());
         Ok(())
     }
 
@@ -366,12 +411,13 @@ impl Plant {
             self.active = Some((until, qd));
             self.pending.pop_front();
         }
-        let qd = match self.active {
+        let mut qd = match self.active {
             // A protective stop holds the arm whatever it is commanded.
             _ if self.protective_stop(now) => [0.0; 6],
             Some((until, qd)) if until >= now => qd,
             _ => [0.0; 6],
         };
+        self.lag.follow(&mut qd);
         let dt = self.data.model().ffi().opt.timestep;
         let qd_true = self.true_qd();
         let ctrl = self.servo.ctrl(&self.index, &qd, &qd_true, dt);
@@ -512,6 +558,44 @@ impl Servo {
             let ctrl = desired[i] + SERVO_INTEGRAL_GAIN_PER_S * self.integral_rad[i];
             index.servo(i, ctrl, qd_radps[i])
         })
+    }
+}
+
+/// The joint servo's response to a velocity command: what it tracks follows the command
+/// in force as a first-order lag, `x += (1 − e^(−h/τ)) (u − x)` per physics step of `h`
+/// (exact for a command held over the step). A UR10e's joints do not take a new speedj
+/// velocity at once; the time constant is what `hrc calibrate` fits besides the
+/// latency. The plant and the twin both command through it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct ServoLag {
+    /// The fraction of the gap closed per physics step (1: no lag).
+    alpha: f64,
+    /// The velocities the servo tracks now, rad/s.
+    tracked_radps: [f64; 6],
+}
+
+impl ServoLag {
+    /// A servo of time constant `time_constant_s` at physics steps of `step_s`, settled
+    /// at rest.
+    pub(crate) fn new(time_constant_s: f64, step_s: f64) -> Self {
+        let alpha = if time_constant_s > 0.0 { 1.0 - (-step_s / time_constant_s).exp() } else { 1.0 };
+        ServoLag { alpha, tracked_radps: [0.0; 6] }
+    }
+
+    /// Settled at `qd_radps` (the joints' velocity, at the start of a rollout or window).
+    pub(crate) fn settle(&mut self, qd_radps: &[f64; 6]) {
+        self.tracked_radps = *qd_radps;
+    }
+
+    /// One physics step: `command` (rad/s) becomes what the servo tracks.
+    pub(crate) fn follow(&mut self, command: &mut [f64; 6]) {
+        if self.alpha >= 1.0 {
+            return;
+        }
+        for (x, u) in self.tracked_radps.iter_mut().zip(command.iter_mut()) {
+            *x += self.alpha * (*u - *x);
+            *u = *x;
+        }
     }
 }
 

@@ -33,7 +33,7 @@ use hrc_cbf::{CbfController, Obstacle, QpSolver, Relaxation, RowKind, TaskSpec};
 use hrc_config::{BodyPose, CellConfig, SolverChoice, cbf_controller, fill_obstacles, solver_for};
 use hrc_kinematics::RobotModel;
 
-use crate::plant::{CellIndex, RobotDynamics, apply_dynamics};
+use crate::plant::{CellIndex, RobotDynamics, ServoLag, apply_dynamics};
 use crate::{Scene, TwinError};
 
 /// The most alternatives one prediction searches for: each costs a verifying rollout,
@@ -903,6 +903,8 @@ struct Worker<'m> {
     /// The commands of the last `latency_steps` physics steps, oldest at `delay_head`.
     delay: Vec<[f64; 6]>,
     delay_head: usize,
+    /// The joint servo's response to the command in force.
+    lag: ServoLag,
 }
 
 impl<'m> Worker<'m> {
@@ -929,6 +931,7 @@ impl<'m> Worker<'m> {
                 std::mem::swap(&mut desired, &mut self.delay[self.delay_head]);
                 self.delay_head = (self.delay_head + 1) % self.delay.len();
             }
+            self.lag.follow(&mut desired);
             for (i, d) in desired.iter().enumerate() {
                 let qvel = self.data.qvel()[twin.index.dof_adr[i]];
                 self.data.ctrl_mut()[twin.index.actuator[i]] = twin.index.servo(i, *d, qvel);
@@ -966,6 +969,7 @@ impl<'m> Worker<'m> {
             obstacles: Vec::with_capacity(p.cfg.obstacles.len() + 1),
             delay: vec![[0.0; 6]; p.twin.latency_steps],
             delay_head: 0,
+            lag: ServoLag::new(p.twin.dynamics.servo_time_constant_s, p.twin.model.ffi().opt.timestep),
         }
     }
 
@@ -1005,6 +1009,7 @@ impl<'m> Worker<'m> {
         self.solver.reset();
         self.delay.fill(snap.qd_radps);
         self.delay_head = 0;
+        self.lag.settle(&snap.qd_radps);
 
         let n_obj = cfg.obstacles.len();
         let mut r = Rollout {

@@ -108,3 +108,29 @@ fn an_arm_stopped_from_speed_reports_the_velocity_its_position_has_and_comes_to_
         assert!(rest < 0.1, "from {qd:?}: at rest only after {rest} s");
     }
 }
+
+/// The joint servo's response: with a time constant τ a velocity step is followed as a
+/// first-order lag (63 % after τ, 95 % after 3τ); without one at once. A time constant
+/// out of range is refused by name.
+#[test]
+fn a_servo_with_a_time_constant_follows_a_step_as_a_first_order_lag() {
+    let step = [0.0, 0.0, 0.0, 0.0, 0.0, 0.5];
+    let fraction_after = |tau_s: f64, seconds: f64| {
+        let cfg = PlantConfig { servo_time_constant_s: tau_s, ..PlantConfig::ideal() };
+        let mut p = Plant::from_scene(&Scene::Shipped, cfg, HOME_Q_RAD).expect("plant");
+        for _ in 0..(seconds / p.timestep_s()).round() as usize {
+            p.command(step, 0.01);
+            p.step();
+        }
+        p.true_qd()[5] / step[5]
+    };
+    let tau = 0.03;
+    let (one, three) = (fraction_after(tau, tau), fraction_after(tau, 3.0 * tau));
+    assert!((one - (1.0 - (-1.0f64).exp())).abs() < 0.05, "after τ: {one}");
+    assert!((three - (1.0 - (-3.0f64).exp())).abs() < 0.03, "after 3τ: {three}");
+    assert!(fraction_after(0.0, 0.01) > 0.97, "no lag: {}", fraction_after(0.0, 0.01));
+    let mut p = plant(1.0);
+    let e = p.set_servo_time_constant(0.5).expect_err("half a second").to_string();
+    assert!(e.contains("servo_time_constant_s"), "{e}");
+    p.set_servo_time_constant(tau).expect("in range");
+}

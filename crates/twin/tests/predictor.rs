@@ -234,10 +234,10 @@ fn bad_input_is_an_error_never_a_verdict() {
 
 /// A calibrated twin models the robot it was fitted to: with a command latency the arm
 /// starts later (it is still at rest while the first commands are in flight, and behind
-/// the nominal rollout a tenth of a second in); the traced rollout is the predicted one;
-/// impossible dynamics are refused.
+/// the nominal rollout a tenth of a second in); with a lagging servo it starts at once
+/// but slower; the traced rollout is the predicted one; impossible dynamics are refused.
 #[test]
-fn a_twin_with_latency_moves_later_and_traces_what_it_predicts() {
+fn a_twin_with_latency_or_a_lagging_servo_moves_later_and_traces_what_it_predicts() {
     use hrc_twin::RobotDynamics;
     let sc = scenario("free_path.toml");
     let nominal = predictor(&sc, 1);
@@ -246,9 +246,10 @@ fn a_twin_with_latency_moves_later_and_traces_what_it_predicts() {
     sc.apply_overrides(&mut cfg);
     let slow = RobotDynamics { latency_s: 0.06, ..RobotDynamics::NOMINAL };
     let scene = Scene::File(root().join("models/mjcf/scene.xml"));
-    let late =
-        Predictor::with_dynamics(&scene, cfg.clone(), ur10e_model().expect("urdf"), 1, SolverChoice::ActiveSet, slow)
-            .expect("predictor");
+    let twin = |d: RobotDynamics| {
+        Predictor::with_dynamics(&scene, cfg.clone(), ur10e_model().expect("urdf"), 1, SolverChoice::ActiveSet, d)
+    };
+    let late = twin(slow).expect("predictor");
     assert_eq!(late.dynamics(), slow);
     let (a, b) = (nominal.trace(&snap, &spec).expect("nominal"), late.trace(&snap, &spec).expect("late"));
     assert!(a.feasible && b.feasible);
@@ -261,8 +262,18 @@ fn a_twin_with_latency_moves_later_and_traces_what_it_predicts() {
     let predicted = late.predict(&snap, &spec).expect("predict");
     assert_eq!(b.rollout, predicted.rollout, "trace runs the nominal rollout of predict");
     assert_eq!(b.points.len(), predicted.rollout.steps);
-    let bad = RobotDynamics { latency_s: 2.0, ..RobotDynamics::NOMINAL };
-    let e = Predictor::with_dynamics(&scene, cfg, ur10e_model().expect("urdf"), 1, SolverChoice::ActiveSet, bad)
-        .expect_err("two seconds of latency");
-    assert!(e.to_string().contains("latency_s"), "{e}");
+    // A servo that lags: moving from the start, but behind the nominal twin.
+    let lagging = RobotDynamics { servo_time_constant_s: 0.04, ..RobotDynamics::NOMINAL };
+    let soft = twin(lagging).expect("predictor");
+    let c = soft.trace(&snap, &spec).expect("lagging");
+    assert!(c.feasible);
+    assert!(at(&c, 25) < at(&c, 0) - 1e-4, "the lagging twin moves at once: {} → {}", at(&c, 0), at(&c, 25));
+    assert!(at(&c, 25) > at(&a, 25) + 1e-3, "behind at 50 ms: {} against {}", at(&c, 25), at(&a, 25));
+    for (bad, field) in [
+        (RobotDynamics { latency_s: 2.0, ..RobotDynamics::NOMINAL }, "latency_s"),
+        (RobotDynamics { servo_time_constant_s: 0.5, ..RobotDynamics::NOMINAL }, "servo_time_constant_s"),
+    ] {
+        let e = twin(bad).expect_err("out of range");
+        assert!(e.to_string().contains(field), "{e}");
+    }
 }
