@@ -35,6 +35,14 @@ pub struct PredictArgs {
     /// default: the scene's nominal model).
     #[arg(long, value_name = "FILE")]
     calibration: Option<PathBuf>,
+    /// Also write pictures of the prediction into DIR (created if missing), 1280×720 PNG
+    /// rendered headless by MuJoCo: start.png, nominal.png, alternative-N.png and
+    /// overview.png (every path, with a legend). Needs an EGL driver (Mesa's will do).
+    #[arg(long, value_name = "DIR")]
+    render: Option<PathBuf>,
+    /// The scene's camera the pictures are taken from.
+    #[arg(long, value_name = "NAME", default_value = hrc_twin::render::DEFAULT_CAMERA, requires = "render")]
+    camera: String,
 }
 
 fn reason_name(r: Reason) -> &'static str {
@@ -99,8 +107,54 @@ pub fn run(args: &PredictArgs) -> anyhow::Result<()> {
     let predictor = Predictor::with_dynamics(&Scene::Shipped, cfg, ur10e_model()?, args.threads, solver, dynamics)?;
     let (snapshot, spec) = scenario.to_request(&predictor, HOME_Q_RAD)?;
     let p = predictor.predict(&snapshot, &spec)?;
+    // The answer is printed whether or not the pictures can be made.
+    print_prediction(args, &scenario, &spec, &p, relaxable)?;
+    if let Some(dir) = &args.render {
+        render(dir, &args.camera, &predictor, &snapshot, &spec, &p, args.json)?;
+    }
+    Ok(())
+}
+
+/// Renders the views of `p` into `dir` as PNG; what was written goes to standard error.
+fn render(
+    dir: &std::path::Path,
+    camera: &str,
+    predictor: &Predictor,
+    snapshot: &hrc_twin::predictor::Snapshot,
+    spec: &hrc_twin::predictor::PredictionSpec,
+    p: &Prediction,
+    quiet: bool,
+) -> anyhow::Result<()> {
+    use anyhow::Context as _;
+    let started = std::time::Instant::now();
+    let mut r = hrc_twin::render::CellRenderer::new(&Scene::Shipped, Some(camera)).context("cannot render")?;
+    let views = hrc_twin::render::prediction_views(&mut r, predictor, snapshot, spec, p).context("cannot render")?;
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    for v in &views {
+        let png = hrc_plot::encode_rgb(v.picture.width as u32, v.picture.height as u32, &v.picture.rgb)?;
+        let path = dir.join(format!("{}.png", v.name));
+        std::fs::write(&path, png).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if !quiet {
+        eprintln!(
+            "rendered   {} pictures into {} in {:.1} s",
+            views.len(),
+            dir.display(),
+            started.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}
+
+fn print_prediction(
+    args: &PredictArgs,
+    scenario: &Scenario,
+    spec: &hrc_twin::predictor::PredictionSpec,
+    p: &Prediction,
+    relaxable: usize,
+) -> anyhow::Result<()> {
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&to_json(&p, relaxable))?);
+        println!("{}", serde_json::to_string_pretty(&to_json(p, relaxable))?);
         return Ok(());
     }
     println!("scenario   {}", scenario.name);

@@ -17,6 +17,9 @@
 
   <worldbody>
     <light name="top" pos="0 0 2.5" dir="0 0 -1" directional="true"/>
+    <!-- The camera of the rendered pictures (hrc predict, option render): from beyond the
+         task area, towards the robot, the whole table in view. -->
+    <camera name="overview" pos="-1.75 -1.6 1.3" xyaxes="0.7761 -0.6306 0 0.2969 0.3654 0.8823" fovy="50"/>
     <geom name="floor" type="plane" pos="0 0 -0.75" size="3 3 0.05" rgba="0.3 0.32 0.35 1"/>
     <body name="table">
       <geom name="table_top" type="box" pos="-0.45 0 -0.02" size="0.75 0.65 0.02" rgba="0.55 0.42 0.3 1"/>

@@ -137,7 +137,14 @@ impl Figure {
     /// The figure as an RGB raster, rows top to bottom.
     pub fn raster(&self) -> Vec<u8> {
         let (w, h) = (self.width as usize, self.height as usize);
-        let mut px = vec![255u8; w * h * 3];
+        self.raster_over(vec![255u8; w * h * 3])
+    }
+
+    /// The figure's shapes drawn over `background`, an RGB raster of the figure's size
+    /// (rows top to bottom); one of another size is replaced by the white canvas.
+    pub fn raster_over(&self, background: Vec<u8>) -> Vec<u8> {
+        let (w, h) = (self.width as usize, self.height as usize);
+        let mut px = if background.len() == w * h * 3 { background } else { vec![255u8; w * h * 3] };
         let mut fill = |x0: f64, y0: f64, x1: f64, y1: f64, c: Rgb| {
             let (xa, xb) = (x0.round().max(0.0) as usize, (x1.round().max(0.0) as usize).min(w));
             let (ya, yb) = (y0.round().max(0.0) as usize, (y1.round().max(0.0) as usize).min(h));
@@ -230,6 +237,17 @@ mod tests {
         let info = reader.next_frame(&mut buf).expect("a frame");
         assert_eq!((info.width, info.height), (100, 60));
         assert_eq!(&buf[..info.buffer_size()], &px[..]);
+    }
+
+    #[test]
+    fn a_figure_drawn_over_a_picture_keeps_the_picture_where_it_draws_nothing() {
+        let mut f = Figure::new(4, 2);
+        f.rect(0.0, 0.0, 1.0, 1.0, [255, 0, 0]);
+        let over = f.raster_over(vec![7; 4 * 2 * 3]);
+        assert_eq!(&over[..3], &[255, 0, 0]);
+        assert!(over[3..].iter().all(|v| *v == 7), "{over:?}");
+        // A background of another size is not used: the white canvas is.
+        assert_eq!(f.raster_over(vec![7; 5]), f.raster());
     }
 
     #[test]

@@ -339,7 +339,15 @@ impl<'p> Validator<'p> {
         let goal_error_m = distance(&tcp_m, &open.episode.goal_m);
         let operator_distance_m = self.distances.first().copied().unwrap_or(f64::INFINITY);
         let object_distance_m = self.distances.iter().skip(1).copied().fold(f64::INFINITY, f64::min);
-        open.episode.actual_path.push(TracePoint { t_s, tcp_m, goal_error_m, object_distance_m, operator_distance_m });
+        let q_rad = s.q_rad;
+        open.episode.actual_path.push(TracePoint {
+            t_s,
+            q_rad,
+            tcp_m,
+            goal_error_m,
+            object_distance_m,
+            operator_distance_m,
+        });
         let a = &mut open.episode.actual;
         a.final_error_m = goal_error_m;
         if a.reached {

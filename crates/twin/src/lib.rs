@@ -7,13 +7,16 @@
 //!   model mismatch) that offline runs use instead of the real UR10e;
 //! - [`predictor`]: the prediction module (rollouts of the live CBF-QP, contacts,
 //!   verified relaxed alternatives), [`scenario`] its input files;
-//! - [`twin_node`]: the twin kept in sync from the bus, answering prediction requests.
+//! - [`twin_node`]: the twin kept in sync from the bus, answering prediction requests;
+//! - [`render`]: pictures of the cell and of a prediction, MuJoCo's renderer headless
+//!   through EGL.
 //!
 //! The simulated robot's node (`hrc-sim`) and the job scenarios (`hrc-cell`) build on
 //! this crate; they are not part of it.
 
 pub mod plant;
 pub mod predictor;
+pub mod render;
 pub mod scenario;
 pub mod twin_node;
 

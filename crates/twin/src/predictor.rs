@@ -56,6 +56,19 @@ pub struct BodyState {
     pub velocity_mps: [f64; 3],
 }
 
+impl BodyState {
+    /// Where a rollout has the body `t_s` after the snapshot: moved along its tracked
+    /// velocity, its orientation kept.
+    pub fn pose_at(&self, t_s: f64) -> BodyPose {
+        let q = self.quaternion_wxyz;
+        BodyPose {
+            position: Point3::from(self.position_m) + Vector3::from(self.velocity_mps) * t_s,
+            rotation: UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3])),
+            velocity: Vector3::from(self.velocity_mps),
+        }
+    }
+}
+
 /// The state a prediction starts from.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Snapshot {
@@ -151,6 +164,19 @@ pub struct Alternative {
     pub explanation: String,
 }
 
+impl Alternative {
+    /// The request `asked` with this alternative's limits in force and no search: what
+    /// [`Predictor::trace`] runs to give the path this alternative verified.
+    pub fn spec(&self, asked: &PredictionSpec) -> PredictionSpec {
+        PredictionSpec {
+            clearance_m: self.clearance_m.clone(),
+            speed_scale: self.speed_scale,
+            allow_relaxation: false,
+            ..asked.clone()
+        }
+    }
+}
+
 /// The answer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Prediction {
@@ -179,6 +205,8 @@ pub struct Prediction {
 pub struct TracePoint {
     /// Time since the snapshot, s.
     pub t_s: f64,
+    /// Joint positions, rad.
+    pub q_rad: [f64; 6],
     /// Tool centre point, world frame, m.
     pub tcp_m: [f64; 3],
     /// Distance from the goal, m.
@@ -1040,14 +1068,9 @@ impl<'m> Worker<'m> {
                 &c.clearance_m,
                 |i| {
                     let (b, m) = tracked[i];
-                    let pos = Point3::from(b.position_m) + Vector3::from(b.velocity_mps) * t;
-                    data.mocap_pos_mut()[m] = pos.into();
-                    let q = b.quaternion_wxyz;
-                    BodyPose {
-                        position: pos,
-                        rotation: UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3])),
-                        velocity: Vector3::from(b.velocity_mps),
-                    }
+                    let pose = b.pose_at(t);
+                    data.mocap_pos_mut()[m] = pose.position.into();
+                    pose
                 },
                 &mut self.obstacles,
             );
@@ -1076,6 +1099,7 @@ impl<'m> Worker<'m> {
             if let Some(points) = trace.as_deref_mut() {
                 points.push(TracePoint {
                     t_s: t,
+                    q_rad: q.into(),
                     tcp_m: self.ctl.kinematics().tcp_world.into(),
                     goal_error_m: out.task_error_m,
                     object_distance_m: r.final_distance_m.iter().copied().fold(f64::INFINITY, f64::min),
