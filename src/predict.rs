@@ -135,10 +135,19 @@ fn render(
         let path = dir.join(format!("{}.png", v.name));
         std::fs::write(&path, png).with_context(|| format!("cannot write {}", path.display()))?;
     }
+    let (frames, chosen) =
+        hrc_twin::render::animation(&mut r, predictor, snapshot, spec, p).context("cannot render")?;
+    let rgb: Vec<&[u8]> = frames.iter().map(|f| f.rgb.as_slice()).collect();
+    let (w, h) = (hrc_twin::render::WIDTH as u32, hrc_twin::render::HEIGHT as u32);
+    let frame_ms = (hrc_twin::render::FRAME_S * 1e3).round() as u16;
+    let path = dir.join("animation.png");
+    std::fs::write(&path, hrc_plot::encode_rgb_animation(w, h, &rgb, frame_ms)?)
+        .with_context(|| format!("cannot write {}", path.display()))?;
     if !quiet {
         eprintln!(
-            "rendered   {} pictures into {} in {:.1} s",
+            "rendered   {} pictures and an animation of {chosen} ({} frames) into {} in {:.1} s",
             views.len(),
+            frames.len(),
             dir.display(),
             started.elapsed().as_secs_f64()
         );

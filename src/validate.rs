@@ -1,16 +1,18 @@
 //! `hrc validate LOG`: every motion episode of a recorded run predicted again in the twin
 //! and compared with what the log shows (`hrc_replay::validate`): a table or JSON, and
 //! with `--out DIR` per episode a figure (`hrc_replay::plot`, SVG and PNG) and a CSV of the
-//! predicted and recorded distance to the goal and clearances over time.
+//! predicted and recorded distance to the goal and clearances over time; with `--render`
+//! also a picture of the two tool paths in the cell (`hrc_twin::render::comparison`).
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
-use hrc_config::ur10e_model;
+use hrc_config::{CellConfig, ur10e_model};
 use hrc_replay::validate::{Episode, Outcome, Report, Settings, point_at, validate_log};
 use hrc_twin::Scene;
 use hrc_twin::predictor::Predictor;
+use hrc_twin::render::{CellRenderer, comparison};
 use serde_json::json;
 
 use crate::nodes::{SolverArg, load_config, load_dynamics};
@@ -30,6 +32,10 @@ pub struct ValidateArgs {
     /// and its data as CSV (time, distance to the goal, clearance to objects and operator).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// With --out: also a picture per episode of the predicted against the recorded tool
+    /// path in the cell (MuJoCo headless through EGL, as `hrc predict --render`).
+    #[arg(long, requires = "out")]
+    render: bool,
     /// Cell configuration the run used (default: the embedded config/cell.toml).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
@@ -100,15 +106,30 @@ fn describe(o: &Outcome) -> String {
     }
 }
 
-/// One episode's figure (SVG, PNG) and series (CSV) in `dir`; the paths written.
-fn write_episode(dir: &Path, index: usize, e: &Episode, horizon_s: f64) -> anyhow::Result<Vec<PathBuf>> {
+/// One episode's figure (SVG, PNG) and series (CSV) in `dir`, and with a renderer its
+/// picture of the two paths in the cell; the paths written.
+fn write_episode(
+    dir: &Path,
+    index: usize,
+    e: &Episode,
+    horizon_s: f64,
+    picture: Option<(&mut CellRenderer, &CellConfig)>,
+) -> anyhow::Result<Vec<PathBuf>> {
     let stem = format!("episode-{index:03}-task-{}", e.task_id);
     let figure = hrc_replay::plot::episode_figure(e, horizon_s);
     let svg = dir.join(format!("{stem}.svg"));
     std::fs::write(&svg, figure.svg()).with_context(|| format!("cannot write {}", svg.display()))?;
     let png = dir.join(format!("{stem}.png"));
     std::fs::write(&png, figure.png()?).with_context(|| format!("cannot write {}", png.display()))?;
-    Ok(vec![svg, png, write_csv(&dir.join(format!("{stem}.csv")), e)?])
+    let mut written = vec![svg, png, write_csv(&dir.join(format!("{stem}.csv")), e)?];
+    if let (Some((r, cfg)), Some(snap)) = (picture, &e.start) {
+        let p = comparison(r, cfg, snap, e.goal_m, &e.clearance_m, &e.predicted_path, &e.actual_path)?;
+        let path = dir.join(format!("{stem}-cell.png"));
+        let png = hrc_plot::encode_rgb(p.width as u32, p.height as u32, &p.rgb)?;
+        std::fs::write(&path, png).with_context(|| format!("cannot write {}", path.display()))?;
+        written.push(path);
+    }
+    Ok(written)
 }
 
 /// One episode's series as CSV: the predicted point nearest each recorded state's time.
@@ -147,9 +168,13 @@ pub fn run(args: &ValidateArgs, quiet: bool) -> anyhow::Result<()> {
     let cfg = load_config(args.config.as_ref())?;
     let dynamics = load_dynamics(args.calibration.as_ref())?;
     let predictor = Predictor::with_dynamics(&Scene::Shipped, cfg, ur10e_model()?, 1, args.solver.choice(), dynamics)?;
+    // The renderer first: without EGL, say so before the log is read.
+    let mut renderer =
+        if args.render { Some(CellRenderer::new(&Scene::Shipped, None).context("cannot render")?) } else { None };
     if let Some(dir) = &args.out {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
+    let cfg = predictor.config().clone();
     let size = std::fs::metadata(&args.log).map(|m| m.len()).unwrap_or(0);
     let mut bar = crate::progress::Progress::new(size.div_ceil(1 << 20).max(1), "MB", quiet);
     let started = std::time::Instant::now();
@@ -163,7 +188,7 @@ pub fn run(args: &ValidateArgs, quiet: bool) -> anyhow::Result<()> {
         &mut |e| {
             index += 1;
             if let (Some(dir), None) = (&args.out, &csv_error) {
-                match write_episode(dir, index, e, args.horizon) {
+                match write_episode(dir, index, e, args.horizon, renderer.as_mut().map(|r| (r, &cfg))) {
                     Ok(p) => written.extend(p),
                     Err(err) => csv_error = Some(err),
                 }

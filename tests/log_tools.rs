@@ -136,7 +136,8 @@ fn validate_prints_the_episodes_as_json_and_writes_their_series() {
     let dir = util::tempdir("validate");
     let log = record_a_reach(&dir, 17695);
     let out_dir = dir.join("series");
-    let out = hrc(&["validate", &log.display().to_string(), "--json", "--out", &out_dir.display().to_string()]);
+    let out =
+        hrc(&["validate", &log.display().to_string(), "--json", "--out", &out_dir.display().to_string(), "--render"]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
     let episodes = v["episodes"].as_array().expect("episodes");
@@ -163,6 +164,10 @@ fn validate_prints_the_episodes_as_json_and_writes_their_series() {
     assert!(svg.contains("task 1 reach: predicted reached in") && svg.contains("distance to the goal (m)"), "{svg}");
     let png = std::fs::read(out_dir.join("episode-001-task-1.png")).expect("the figure as PNG");
     assert!(png.starts_with(b"\x89PNG\r\n\x1a\n") && png.len() > 2000, "{} bytes", png.len());
+    // The two paths in the cell, rendered: a 1280×720 PNG.
+    let cell = std::fs::read(out_dir.join("episode-001-task-1-cell.png")).expect("the paths in the cell");
+    assert!(cell.starts_with(b"\x89PNG\r\n\x1a\n") && &cell[12..16] == b"IHDR", "{} bytes", cell.len());
+    assert_eq!((&cell[16..20], &cell[20..24]), (&1280u32.to_be_bytes()[..], &720u32.to_be_bytes()[..]));
     let csv = std::fs::read_to_string(out_dir.join("episode-001-task-1.csv")).expect("the episode's series");
     let mut lines = csv.lines();
     assert!(lines.next().is_some_and(|h| h.starts_with("t_s,predicted_goal_error_m,actual_goal_error_m")), "{csv}");

@@ -40,7 +40,8 @@ fn predict_renders_its_pictures_and_says_so() {
     assert!(out.status.success(), "{stderr}");
     assert!(stdout.contains("verdict    infeasible") && stdout.contains("option 1"), "{stdout}");
     let options = stdout.lines().filter(|l| l.starts_with("option ")).count();
-    assert!(stderr.contains(&format!("rendered   {} pictures into {d}", options + 3)), "{stderr}");
+    let said = format!("rendered   {} pictures and an animation of option 1 (", options + 3);
+    assert!(stderr.contains(&said) && stderr.contains(&format!(" into {d} in ")), "{stderr}");
     let mut names = vec!["start".to_owned(), "nominal".to_owned(), "overview".to_owned()];
     names.extend((1..=options).map(|k| format!("alternative-{k}")));
     for n in names {
@@ -49,6 +50,18 @@ fn predict_renders_its_pictures_and_says_so() {
         // Compressed: a raw 1280×720 RGB picture is 2.7 MB.
         assert!(bytes.len() < 400_000, "{n}.png is {} bytes", bytes.len());
     }
+    // The animation of the first option: an animated PNG (its acTL chunk before the
+    // image data) with as many frames as it says, looping.
+    let apng = std::fs::read(dir.join("animation.png")).expect("animation.png");
+    assert_eq!(png_size(&apng), Some((1280, 720)));
+    // Compressed too: raw, its frames would be 2.7 MB each.
+    assert!(apng.len() < 4_000_000, "animation.png is {} bytes", apng.len());
+    let at = apng.windows(4).position(|w| w == b"acTL").expect("an animation control chunk");
+    let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
+    let (frames, plays) = (be(&apng[at + 4..at + 8]), be(&apng[at + 8..at + 12]));
+    assert!(stderr.contains(&format!("an animation of option 1 ({frames} frames)")), "{stderr}");
+    assert!(frames >= 10 && plays == 0, "{frames} frames, {plays} plays");
+    assert!(apng.windows(4).position(|w| w == b"IDAT").is_some_and(|i| i > at));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -5,7 +5,7 @@
 //! - [`Figure`]: the shapes and their two renderings;
 //! - [`font`]: the 5 × 7 bitmap font of the raster's text (drawn at twice its size);
 //! - `raster`: the RGB raster encoded as PNG by the `png` crate ([`encode_rgb`],
-//!   [`PngError`]).
+//!   [`encode_rgb_animation`] for an animated PNG, [`PngError`]).
 //!
 //! A text is drawn with its top-left corner at the point given, 14 px high: in SVG with
 //! the viewer's sans-serif font at 14 px, in the raster with [`font::glyph`] at 12 px per
@@ -14,7 +14,7 @@
 pub mod font;
 mod raster;
 
-pub use raster::{PngError, encode_rgb};
+pub use raster::{PngError, encode_rgb, encode_rgb_animation};
 
 /// An RGB colour.
 pub type Rgb = [u8; 3];
@@ -248,6 +248,22 @@ mod tests {
         assert!(over[3..].iter().all(|v| *v == 7), "{over:?}");
         // A background of another size is not used: the white canvas is.
         assert_eq!(f.raster_over(vec![7; 5]), f.raster());
+    }
+
+    #[test]
+    fn an_animation_has_its_frames_and_loops() {
+        let (a, b) = (vec![0u8; 4 * 2 * 3], vec![200u8; 4 * 2 * 3]);
+        let png = encode_rgb_animation(4, 2, &[&a, &b, &a], 100).expect("apng");
+        let decoder = png::Decoder::new(std::io::Cursor::new(png));
+        let mut reader = decoder.read_info().expect("a PNG");
+        let actl = reader.info().animation_control.expect("animated");
+        assert_eq!((actl.num_frames, actl.num_plays), (3, 0));
+        let mut buf = vec![0; reader.output_buffer_size().expect("size")];
+        let mut firsts = Vec::new();
+        while let Ok(info) = reader.next_frame(&mut buf) {
+            firsts.push(buf[..info.buffer_size()][0]);
+        }
+        assert_eq!(firsts, [0, 200, 0]);
     }
 
     #[test]

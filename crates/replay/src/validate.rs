@@ -37,7 +37,7 @@ use std::path::Path;
 use hrc_bus::log::LogError;
 use hrc_config::{Clearances, fill_obstacles};
 use hrc_msgs::{AnyMessage, ChannelError, hrc};
-use hrc_twin::predictor::{PredictError, PredictionSpec, Predictor, TracePoint, Traced};
+use hrc_twin::predictor::{PredictError, PredictionSpec, Predictor, Snapshot, TracePoint, Traced};
 use hrc_twin::twin_node::TwinSync;
 
 /// How episodes are compared.
@@ -89,13 +89,17 @@ pub struct Episode {
     /// The recorded path, one point per state in the window (time since the newest
     /// state before the task).
     pub actual_path: Vec<TracePoint>,
+    /// The twin's view the prediction started from (`None` without a prediction).
+    pub start: Option<Snapshot>,
+    /// The clearance in force per configured object, m (configuration order).
+    pub clearance_m: Vec<f64>,
 }
 
 /// What a validation read and found.
 #[derive(Debug, Default, Clone, PartialEq)]
 pub struct Report {
-    /// Every motion episode, in log order; their paths are left empty (each episode is
-    /// handed, paths and all, to the caller as it ends).
+    /// Every motion episode, in log order; their paths and start are left empty (each
+    /// episode is handed, paths and all, to the caller as it ends).
     pub episodes: Vec<Episode>,
     /// Tasks that were holds or stops.
     pub other_tasks: u64,
@@ -283,6 +287,8 @@ impl<'p> Validator<'p> {
             tcp_rms_error_m: None,
             predicted_path: Vec::new(),
             actual_path: Vec::new(),
+            start: None,
+            clearance_m: Vec::new(),
         };
         let mut tolerance_m = t.goal_tolerance_m;
         episode.predicted = match hrc_control::task_from_msg(self.predictor.config(), t) {
@@ -301,10 +307,13 @@ impl<'p> Validator<'p> {
                             allow_relaxation: false,
                             max_alternatives: 0,
                         };
-                        match self.predictor.trace(&self.sync.snapshot(), &spec) {
+                        let snapshot = self.sync.snapshot();
+                        match self.predictor.trace(&snapshot, &spec) {
                             Ok(traced) => {
                                 let outcome = predicted_outcome(&traced);
                                 episode.predicted_path = traced.points;
+                                episode.start = Some(snapshot);
+                                episode.clearance_m = spec.clearance_m;
                                 Ok(outcome)
                             }
                             Err(e @ PredictError::NonFinite(_)) => Err(format!("the twin would not predict: {e}")),
@@ -373,6 +382,7 @@ impl<'p> Validator<'p> {
         done(&e);
         e.predicted_path = Vec::new();
         e.actual_path = Vec::new();
+        e.start = None;
         self.report.episodes.push(e);
     }
 }

@@ -423,3 +423,70 @@ fn legend_over(rgb: Vec<u8>, lines: &[(String, [f32; 4])]) -> Vec<u8> {
     }
     f.raster_over(rgb)
 }
+
+/// Time between the frames of an animation, s.
+pub const FRAME_S: f64 = 0.2;
+
+/// The rollout the robot proposes, frame by frame every [`FRAME_S`] to its end and one
+/// more at the end: the first verified alternative, or the task as asked when it works
+/// or nothing verified. Each frame has the arm and the bodies where the rollout has
+/// them, the path so far, the goal and the zones in force; the second value names it.
+pub fn animation(
+    r: &mut CellRenderer,
+    predictor: &Predictor,
+    snap: &Snapshot,
+    spec: &PredictionSpec,
+    p: &Prediction,
+) -> Result<(Vec<Picture>, String), RenderError> {
+    let chosen = if p.feasible { None } else { p.alternatives.iter().position(|a| a.feasible) };
+    let (limits, rgba, name) = match chosen {
+        Some(k) => {
+            (p.alternatives[k].spec(spec), ALTERNATIVE_RGBA[k % ALTERNATIVE_RGBA.len()], format!("option {}", k + 1))
+        }
+        None => (spec.clone(), NOMINAL_RGBA, "the task as asked".to_owned()),
+    };
+    let traced = predictor.trace(snap, &limits)?;
+    let cfg = predictor.config();
+    let dt = cfg.cbf.dt_s;
+    let every = ((FRAME_S / dt).round() as usize).max(1);
+    let n = traced.points.len();
+    let mut frames = Vec::with_capacity(n / every + 2);
+    for k in (0..n).step_by(every).chain((n > 0 && (n - 1) % every != 0).then_some(n - 1)) {
+        let at = &traced.points[k];
+        let overlay = Overlay {
+            paths: vec![(traced.points[..=k].iter().map(|t| t.tcp_m).collect(), rgba)],
+            markers: vec![(spec.goal_m, GOAL_RGBA)],
+            shells: shells(cfg, snap, &limits.clearance_m, at.t_s),
+        };
+        frames.push(r.render(&at.q_rad, &bodies_at(snap, at.t_s), &overlay)?);
+    }
+    Ok((frames, name))
+}
+
+/// A predicted path against a recorded one (`hrc validate --render`): the cell at the
+/// snapshot the prediction started from, the predicted tool path in red, the recorded one
+/// in blue, the goal and the zones in force, with a legend.
+pub fn comparison(
+    r: &mut CellRenderer,
+    cfg: &CellConfig,
+    snap: &Snapshot,
+    goal_m: [f64; 3],
+    clearance_m: &[f64],
+    predicted: &[TracePoint],
+    recorded: &[TracePoint],
+) -> Result<Picture, RenderError> {
+    let recorded_rgba = ALTERNATIVE_RGBA[0];
+    let overlay = Overlay {
+        paths: vec![
+            (predicted.iter().map(|t| t.tcp_m).collect(), NOMINAL_RGBA),
+            (recorded.iter().map(|t| t.tcp_m).collect(), recorded_rgba),
+        ],
+        markers: vec![(goal_m, GOAL_RGBA)],
+        shells: shells(cfg, snap, clearance_m, 0.0),
+    };
+    let mut picture = r.render(&snap.q_rad, &snap.bodies, &overlay)?;
+    let legend =
+        [("predicted by the twin".to_owned(), NOMINAL_RGBA), ("recorded in the log".to_owned(), recorded_rgba)];
+    picture.rgb = legend_over(picture.rgb, &legend);
+    Ok(picture)
+}

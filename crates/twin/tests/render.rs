@@ -124,4 +124,17 @@ fn a_prediction_is_pictured_start_nominal_each_alternative_and_an_overview() {
         .filter(|(i, c)| i % WIDTH < 400 && i / WIDTH > HEIGHT - 150 && c.iter().all(|v| *v == 255))
         .count();
     assert!(legend_white > 20_000, "{legend_white} white legend pixels");
+
+    // The animation follows the first option from the start to its end, a frame every
+    // 0.2 s: its first frame is the start (without the zones' relaxation drawn
+    // differently, the same arm), its last the option's end.
+    let (frames, chosen) = hrc_twin::render::animation(&mut r, &predictor, &snap, &spec, &p).expect("animation");
+    assert_eq!(chosen, "option 1");
+    let a = &p.alternatives[0];
+    let t_end = a.rollout.time_to_goal_s.expect("the option reaches the goal");
+    let want = (t_end / hrc_twin::render::FRAME_S).floor() as usize + 1;
+    assert!((want..=want + 1).contains(&frames.len()), "{} frames for {t_end} s", frames.len());
+    assert!(frames.iter().all(|f| f.rgb.len() == WIDTH * HEIGHT * 3));
+    assert_ne!(frames[0], frames[frames.len() - 1], "the arm moved");
+    assert!(count(&frames[frames.len() - 1], blue, 60) > count(&frames[1], blue, 60), "the path grows");
 }
