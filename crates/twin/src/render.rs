@@ -8,6 +8,15 @@
 //! in force). The pictures come from a camera of the scene (`overview` in the shipped
 //! one) at [`WIDTH`] × [`HEIGHT`], the scene's offscreen buffer size.
 //!
+//! What is pictured:
+//! - [`prediction_views`]: a prediction's start, its nominal rollout's end, each verified
+//!   alternative and an overview with a legend (`hrc predict --render`);
+//! - [`animation`]: the rollout the robot proposes, frame by frame;
+//! - [`comparison`]: a predicted against a recorded tool path (`hrc validate --render`).
+//!
+//! Every path is a traced rollout ([`Predictor::trace`]) or a recorded one, never
+//! redrawn from anything else, so a picture shows what was predicted or what happened.
+//!
 //! **No display needed.** mujoco-rs opens the first EGL device that gives a context;
 //! without a GPU that is Mesa's software device (`libegl-mesa0`). When there is none,
 //! [`CellRenderer::new`] fails with [`RenderError::NoContext`], which says what to
