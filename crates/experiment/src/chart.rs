@@ -2,7 +2,7 @@
 //! bidirectional), a horizontal line at each mode's mean. One layout, an `hrc_plot::Figure`
 //! drawn twice: as SVG and into an RGB raster written as PNG.
 
-use hrc_plot::{Figure, PngError};
+use hrc_plot::{AXIS_RGB, Figure, GRID_RGB, PngError};
 
 /// Job times per participant in both modes, s.
 #[derive(Debug, Clone, PartialEq)]
@@ -19,8 +19,6 @@ pub struct Chart {
 pub const ONE_WAY_RGB: [u8; 3] = [0xd6, 0x27, 0x28];
 /// Blue of the bidirectional bars.
 pub const BIDIRECTIONAL_RGB: [u8; 3] = [0x1f, 0x77, 0xb4];
-const AXIS_RGB: [u8; 3] = [0x22, 0x22, 0x22];
-const GRID_RGB: [u8; 3] = [0xdd, 0xdd, 0xdd];
 
 /// Chart size, px.
 pub const WIDTH: u32 = 960;

@@ -19,6 +19,11 @@ pub use raster::{PngError, encode_rgb, encode_rgb_animation};
 /// An RGB colour.
 pub type Rgb = [u8; 3];
 
+/// The colour of axes, tick labels and titles in the project's figures.
+pub const AXIS_RGB: Rgb = [0x22, 0x22, 0x22];
+/// The colour of grid lines.
+pub const GRID_RGB: Rgb = [0xdd, 0xdd, 0xdd];
+
 /// One shape of a figure, in pixels from the top-left corner.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Shape {

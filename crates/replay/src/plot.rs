@@ -2,7 +2,7 @@
 //! the goal over time, and below it the clearance to the objects, one colour per source,
 //! the prediction dashed; the task, the verdicts and the tool-path error in the title.
 
-use hrc_plot::{Figure, Rgb, tick_step};
+use hrc_plot::{AXIS_RGB, Figure, GRID_RGB, Rgb, tick_step};
 
 use crate::validate::{Episode, Outcome};
 
@@ -20,8 +20,6 @@ const BOTTOM: f64 = 60.0;
 pub const PREDICTED_RGB: Rgb = [0x1f, 0x77, 0xb4];
 /// The recording's colour.
 pub const RECORDED_RGB: Rgb = [0xd6, 0x27, 0x28];
-const AXIS_RGB: Rgb = [0x22, 0x22, 0x22];
-const GRID_RGB: Rgb = [0xdd, 0xdd, 0xdd];
 
 fn verdict(o: &Outcome) -> String {
     match o.time_to_goal_s {

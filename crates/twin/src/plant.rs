@@ -353,8 +353,9 @@ impl Plant {
     }
 
     /// Puts the arm at `q_rad`, `qd_radps` now, with no command pending or in force, the
-    /// servo's integral cleared and its response settled at `qd_radps`: the start of a window of a recorded run replayed
-    /// through the plant (`hrc calibrate`; the plant's clock runs on).
+    /// servo's integral cleared and its response settled at `qd_radps`: the start of a
+    /// window of a recorded run replayed through the plant (`hrc calibrate`; the plant's
+    /// clock runs on).
     pub fn reset_to(&mut self, q_rad: &[f64; 6], qd_radps: &[f64; 6]) {
         for i in 0..6 {
             self.data.qpos_mut()[self.index.qpos_adr[i]] = q_rad[i];

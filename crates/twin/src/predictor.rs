@@ -382,7 +382,7 @@ impl Predictor {
 
     /// A predictor whose model of the robot has these dynamics (a calibration fitted to a
     /// log by `hrc calibrate`): masses and damping as the plant applies them, commands
-    /// delayed by the latency in its rollouts.
+    /// delayed by the latency and followed through the servo's lag in its rollouts.
     pub fn with_dynamics(
         scene: &Scene,
         cfg: CellConfig,

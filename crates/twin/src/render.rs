@@ -328,7 +328,8 @@ pub fn prediction_views(
         rgba: NOMINAL_RGBA,
         label: format!("as asked: {}", outcome(&nominal.rollout)),
     }];
-    for (k, a) in p.alternatives.iter().filter(|a| a.feasible).enumerate() {
+    // Alternatives are verified ones only; numbered as `hrc predict` prints them.
+    for (k, a) in p.alternatives.iter().enumerate() {
         let t = predictor.trace(snap, &a.spec(spec))?;
         runs.push(Pictured {
             end: end_of(t.rollout.reached, !t.rollout.contacts.is_empty()),
@@ -447,12 +448,9 @@ pub fn animation(
     spec: &PredictionSpec,
     p: &Prediction,
 ) -> Result<(Vec<Picture>, String), RenderError> {
-    let chosen = if p.feasible { None } else { p.alternatives.iter().position(|a| a.feasible) };
-    let (limits, rgba, name) = match chosen {
-        Some(k) => {
-            (p.alternatives[k].spec(spec), ALTERNATIVE_RGBA[k % ALTERNATIVE_RGBA.len()], format!("option {}", k + 1))
-        }
-        None => (spec.clone(), NOMINAL_RGBA, "the task as asked".to_owned()),
+    let (limits, rgba, name) = match p.alternatives.first() {
+        Some(a) if !p.feasible => (a.spec(spec), ALTERNATIVE_RGBA[0], "option 1".to_owned()),
+        _ => (spec.clone(), NOMINAL_RGBA, "the task as asked".to_owned()),
     };
     let traced = predictor.trace(snap, &limits)?;
     let cfg = predictor.config();
