@@ -377,8 +377,11 @@ mod tests {
 
     #[test]
     fn an_endpoint_that_does_not_answer_is_an_http_error_with_its_source() {
-        // A port nobody listens on: bound, then closed.
-        let addr = std::net::TcpListener::bind("127.0.0.1:0").expect("bind").local_addr().expect("addr");
+        // A port bound and not listening, held for the whole test: a port freed at once can be taken
+        // by another test's server before the connection is tried.
+        let reserved = tokio::net::TcpSocket::new_v4().expect("socket");
+        reserved.bind("127.0.0.1:0".parse().expect("addr")).expect("bind");
+        let addr = reserved.local_addr().expect("addr");
         let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
         let e = rt.block_on(Voice::new(addr, None).say(None)).expect_err("refused");
         assert!(matches!(e, OperatorError::Http(_)), "{e:?}");

@@ -141,13 +141,19 @@ fn a_sink_that_cannot_reach_its_peer_keeps_the_cause_as_its_source() {
     use hrc_comms::sinks::SinkError;
     use std::error::Error;
     // Home Assistant on a port nobody listens on: the client's error, and the OS error below it.
-    let addr = std::net::TcpListener::bind("127.0.0.1:0").expect("bind").local_addr().expect("addr");
+    // The port stays bound, not listening, for the whole test: a port freed at once can be taken
+    // by another test's server before the sink connects (CI saw a reset instead of a refusal).
+    let reserved = tokio::net::TcpSocket::new_v4().expect("socket");
+    reserved.bind("127.0.0.1:0".parse().expect("addr")).expect("bind");
+    let addr = reserved.local_addr().expect("addr");
     let mut sink = HomeAssistantSink::with_token(&format!("http://{addr}"), "alexa_media", vec![], "tts", "t".into())
         .expect("sink");
     let e = sink.speak(&utterance(3, "hello")).expect_err("refused");
     assert!(matches!(&e, SinkError::Http(_)), "{e:?}");
     let client = e.source().expect("the client's error is the source");
-    assert!(client.source().is_some_and(|os| os.downcast_ref::<std::io::Error>().is_some()), "{client:?}");
+    let os = client.source().and_then(|os| os.downcast_ref::<std::io::Error>()).expect("the OS error below it");
+    assert_eq!(os.kind(), std::io::ErrorKind::ConnectionRefused, "{client:?}");
+    drop(reserved);
     // A WAV directory below a file.
     let file = std::env::temp_dir().join(format!("hrc-sink-file-{}", std::process::id()));
     std::fs::write(&file, b"").expect("file");

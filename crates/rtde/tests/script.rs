@@ -112,8 +112,11 @@ fn a_refused_configuration_names_the_field_and_its_value() {
 
 #[test]
 fn a_failed_upload_keeps_the_os_error_as_its_source() {
-    // A port nobody listens on: bound, then closed.
-    let addr = TcpListener::bind("127.0.0.1:0").expect("bind").local_addr().expect("addr");
+    // A port bound and not listening, held for the whole test: a port freed at once can be taken
+    // by another test's server before the connection is tried.
+    let reserved = tokio::net::TcpSocket::new_v4().expect("socket");
+    reserved.bind("127.0.0.1:0".parse().expect("addr")).expect("bind");
+    let addr = reserved.local_addr().expect("addr");
     let e = upload_script(addr, "def p():\nend\n", Duration::from_secs(1)).unwrap_err();
     assert!(matches!(e, ScriptError::Io(_)), "{e:?}");
     let source = std::error::Error::source(&e).expect("the OS error is the source");
@@ -145,7 +148,9 @@ fn upload_sends_the_text_and_closes() {
     });
     upload_script(addr, "textmsg(\"hi\")", Duration::from_secs(5)).expect("upload");
     assert_eq!(receiver.join().expect("receiver"), "textmsg(\"hi\")\n");
-    let closed = TcpListener::bind("127.0.0.1:0").expect("bind").local_addr().expect("addr");
+    let closed = tokio::net::TcpSocket::new_v4().expect("socket");
+    closed.bind("127.0.0.1:0".parse().expect("addr")).expect("bind");
+    let closed = closed.local_addr().expect("addr");
     assert!(matches!(upload_script(closed, "x", Duration::from_millis(500)), Err(ScriptError::Io(_))));
 }
 
