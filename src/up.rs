@@ -23,7 +23,8 @@ use crate::bridge::{NatNetTarget, TransportArg, ur_config};
 use crate::bus::{Global, stop_on_ctrl_c};
 use crate::nodes::{PaceArg, load_config, load_job_scenario};
 use crate::voice::{
-    ModeArg, SpeechArg, VoiceOptions, endpoint_config, mode, mode_name, print_summary, sink, verification,
+    ModeArg, SpeechArg, VoiceOptions, endpoint_config, mode, mode_name, panel_options, print_summary, sink,
+    verification,
 };
 
 #[derive(Debug, clap::Args)]
@@ -210,6 +211,7 @@ pub fn run(global: &Global, args: &UpArgs) -> anyhow::Result<()> {
     let listener = std::net::TcpListener::bind(voice.voice_listen)
         .with_context(|| format!("cannot listen on {} (--voice-listen)", voice.voice_listen))?;
     let endpoint = listener.local_addr()?;
+    let panel = panel_options(&voice)?;
     // Scripted, nothing needs to leave the process; otherwise the shell, lcm-spy and the
     // other tools reach the cell on the bus.
     let file_global;
@@ -257,6 +259,10 @@ pub fn run(global: &Global, args: &UpArgs) -> anyhow::Result<()> {
         };
         (script, verification.signer.clone())
     });
+    let panel = panel.map(|(p, line)| {
+        eprintln!("{line}");
+        p
+    });
     if !args.scripted {
         eprintln!("up: waiting for the operator (hrc shell, hrc say, or an Echo); Ctrl-C ends the run");
     }
@@ -274,6 +280,7 @@ pub fn run(global: &Global, args: &UpArgs) -> anyhow::Result<()> {
     opts.scripted = scripted;
     opts.transcript = transcript;
     opts.key = key;
+    opts.panel = panel;
     match ur {
         Some(ur) => {
             opts.robot = Robot::Ur(ur);

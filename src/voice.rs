@@ -84,6 +84,61 @@ pub struct VoiceOptions {
     /// With --speech home-assistant: the message type (announce or tts).
     #[arg(long, value_name = "TYPE", default_value = "announce")]
     pub ha_type: String,
+    /// Serve the operator panel, a web page with a live view of the cell, the dialog,
+    /// the proposal and its path, Yes/No/Stop, job progress and node health, at
+    /// 127.0.0.1:8090 (or --panel-listen). The URL with its token is printed.
+    #[arg(long)]
+    pub panel: bool,
+    /// Where the operator panel listens (implies --panel). An address that is not
+    /// loopback needs --panel-token.
+    #[arg(long, value_name = "ADDR")]
+    pub panel_listen: Option<SocketAddr>,
+    /// The panel's token, at least 16 of A-Z a-z 0-9 . _ - (default: a random one,
+    /// printed with the panel's URL). Every action on the panel needs it.
+    #[arg(long, env = "HRC_PANEL_TOKEN", hide_env_values = true, value_name = "TOKEN")]
+    pub panel_token: Option<String>,
+    /// Frames per second of the panel's live view, rendered by MuJoCo within a quarter
+    /// of one core at the lowest priority (0: no live view).
+    #[arg(long, value_name = "FPS", default_value_t = 2.0)]
+    pub panel_fps: f64,
+    /// The scene camera of the panel's live view (default: overview).
+    #[arg(long, value_name = "NAME")]
+    pub panel_camera: Option<String>,
+}
+
+/// Where the panel listens by default.
+pub const PANEL_DEFAULT: &str = "127.0.0.1:8090";
+
+/// The operator panel `opts` ask for, bound, and the line that tells the operator where
+/// to open it.
+pub fn panel_options(opts: &VoiceOptions) -> anyhow::Result<Option<(hrc_panel::PanelOptions, String)>> {
+    let addr = match (opts.panel, opts.panel_listen) {
+        (_, Some(a)) => a,
+        (true, None) => PANEL_DEFAULT.parse()?,
+        (false, None) => return Ok(None),
+    };
+    hrc_panel::check_address(addr, opts.panel_token.is_some())?;
+    let (token, generated) = match &opts.panel_token {
+        Some(t) => (hrc_panel::Token::new(t.clone()).context("--panel-token")?, false),
+        None => (hrc_panel::Token::generate(), true),
+    };
+    if !(opts.panel_fps.is_finite() && (0.0..=10.0).contains(&opts.panel_fps)) {
+        bail!("--panel-fps must be in [0, 10], got {}", opts.panel_fps);
+    }
+    let live = (opts.panel_fps > 0.0).then(|| hrc_panel::LiveSetup {
+        camera: opts.panel_camera.clone(),
+        period: Duration::from_secs_f64(1.0 / opts.panel_fps),
+        ..hrc_panel::LiveSetup::default()
+    });
+    let listener =
+        std::net::TcpListener::bind(addr).with_context(|| format!("cannot listen on {addr} (--panel-listen)"))?;
+    let bound = listener.local_addr()?;
+    let line = if generated {
+        format!("panel: open http://{bound}/#token={}", token.as_str())
+    } else {
+        format!("panel: open http://{bound}/ with your --panel-token")
+    };
+    Ok(Some((hrc_panel::PanelOptions { listener, token, live }, line)))
 }
 
 /// How the endpoint verifies requests, and the signer a scripted operator in this
@@ -217,6 +272,7 @@ pub fn run_voice(global: &Global, args: &VoiceArgs) -> anyhow::Result<()> {
     let listener = std::net::TcpListener::bind(args.voice.voice_listen)
         .with_context(|| format!("cannot listen on {} (--voice-listen)", args.voice.voice_listen))?;
     let addr = listener.local_addr()?;
+    let panel = panel_options(&args.voice)?;
     let mut decision = hrc_cell::cell::parts(
         &scenario,
         mode,
@@ -238,7 +294,15 @@ pub fn run_voice(global: &Global, args: &VoiceArgs) -> anyhow::Result<()> {
         verification.what,
         bus.url
     );
-    let node = Voice { decision: Some(decision), endpoint, listener, sink };
+    let panel = panel.map(|(p, line)| {
+        eprintln!("{line}");
+        p.with_twin(hrc_panel::TwinModel {
+            scene: Scene::Shipped,
+            cfg: cfg.clone(),
+            dynamics: hrc_twin::RobotDynamics::NOMINAL,
+        })
+    });
+    let node = Voice { decision: Some(decision), endpoint, listener, sink, panel };
     if let NodeReport::Voice(v) = run_alone(&bus, node)?
         && let Some((stats, done)) = v.decision
     {

@@ -170,3 +170,34 @@ fn completions_and_man_pages_come_from_the_command_line_definition() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_panel_on_a_public_address_without_a_token_or_with_a_bad_one_does_not_start() {
+    for cmd in ["up", "voice"] {
+        let (ok, err) =
+            hrc(&[cmd, "--insecure-skip-verification", "--voice-listen", "127.0.0.1:0", "--panel-listen", "0.0.0.0:0"]);
+        assert!(!ok, "{cmd}: started");
+        assert!(err.contains("not a loopback address") && err.contains("--panel-token"), "{cmd}: {err}");
+        let (ok, err) = hrc(&[
+            cmd,
+            "--insecure-skip-verification",
+            "--voice-listen",
+            "127.0.0.1:0",
+            "--panel-listen",
+            "127.0.0.1:0",
+            "--panel-token",
+            "short",
+        ]);
+        assert!(!ok && err.contains("--panel-token") && err.contains("at least 16"), "{cmd}: {err}");
+        let (ok, err) = hrc(&[
+            cmd,
+            "--insecure-skip-verification",
+            "--voice-listen",
+            "127.0.0.1:0",
+            "--panel",
+            "--panel-fps",
+            "50",
+        ]);
+        assert!(!ok && err.contains("--panel-fps"), "{cmd}: {err}");
+    }
+}

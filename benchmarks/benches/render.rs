@@ -1,7 +1,8 @@
 //! Time per picture of MuJoCo's headless renderer at 1280×720 (EGL; Mesa's software
 //! device where there is no GPU): the bare cell, the cell with a tool path and clearance
-//! zones drawn, and the PNG encoding of one picture. Median and p90 over 30 pictures
-//! each, after 3 unmeasured.
+//! zones drawn, and the PNG encoding of one picture; then the operator panel's live
+//! frame, 640×360 with a proposal's path and the zones, rendered and encoded. Median and
+//! p90 over 30 pictures each, after 3 unmeasured.
 //!
 //! Run: `cargo bench -p hrc-benchmarks --bench render`
 
@@ -75,6 +76,52 @@ fn main() {
         ms.push(t.elapsed().as_secs_f64() * 1e3);
     }
     let (median, p90) = summary(ms);
+    println!("{:<24} {median:>8.1} {p90:>8.1}   ({bytes} bytes)", "PNG encoding");
+    drop(r);
+    panel_frame(&bodies);
+}
+
+/// The panel's live frame as `hrc_panel`'s live view makes it: [`hrc_twin::render::live`]
+/// at 640×360 with a proposal's path, the goal and every zone, then the PNG.
+fn panel_frame(bodies: &[BodyState]) {
+    let mut small = match CellRenderer::with_size(&Scene::Shipped, None, 640, 360, hrc_twin::render::Finish::Draft) {
+        Ok(r) => r,
+        Err(e) => {
+            println!("panel frame: skipped, {e}");
+            return;
+        }
+    };
+    let cfg = hrc_config::CellConfig::default_cell().expect("configuration");
+    let mut all = bodies.to_vec();
+    all.push(BodyState {
+        name: "operator_hand".into(),
+        position_m: [-1.35, 0.9, 0.3],
+        quaternion_wxyz: [1.0, 0.0, 0.0, 0.0],
+        velocity_mps: [0.0; 3],
+    });
+    let snap = hrc_twin::predictor::Snapshot { q_rad: HOME_Q_RAD, qd_radps: [0.0; 6], bodies: all };
+    let shown = hrc_twin::render::LiveOverlay {
+        goal_m: Some([-0.9, 0.4, 0.15]),
+        clearance_m: cfg.obstacles.iter().map(|o| o.clearance_m).collect(),
+        path: (0..2000).map(|k| [-0.3 - 0.0003 * f64::from(k), -0.4 + 0.0004 * f64::from(k), 0.15]).collect(),
+    };
+    let (mut render_ms, mut encode_ms) = (Vec::with_capacity(30), Vec::with_capacity(30));
+    let mut bytes = 0;
+    for k in 0..33 {
+        let t = Instant::now();
+        let p = hrc_twin::render::live(&mut small, &cfg, &snap, &shown).expect("render");
+        let rendered = t.elapsed().as_secs_f64() * 1e3;
+        let t = Instant::now();
+        bytes = hrc_plot_encode(&p).len();
+        if k >= 3 {
+            render_ms.push(rendered);
+            encode_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    println!("panel live frame, 640x360 (ms)");
+    let (median, p90) = summary(render_ms);
+    println!("{:<24} {median:>8.1} {p90:>8.1}", "render");
+    let (median, p90) = summary(encode_ms);
     println!("{:<24} {median:>8.1} {p90:>8.1}   ({bytes} bytes)", "PNG encoding");
 }
 

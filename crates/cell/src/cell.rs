@@ -154,6 +154,9 @@ pub struct CellOptions {
     pub transcript: Arc<Transcript>,
     /// The cell key every node signs with (`None`: a host-local bus without one).
     pub key: Option<Arc<CellKey>>,
+    /// The operator panel, served by the voice node (`None`: none); its live view
+    /// pictures the twin's scene, configuration and robot dynamics.
+    pub panel: Option<hrc_panel::PanelOptions>,
     /// The nodes this process runs (the others run elsewhere on the bus): the
     /// simulated robot or the UR bridge as `robot` says, the NatNet bridge when `mocap`
     /// is NatNet, the controller, the twin, the voice layer.
@@ -186,6 +189,7 @@ impl CellOptions {
             scripted: None,
             transcript: Arc::new(Transcript::new(false)),
             key: None,
+            panel: None,
             nodes: vec![NodeKind::Sim, NodeKind::Controller, NodeKind::Twin, NodeKind::Voice],
         })
     }
@@ -219,6 +223,7 @@ pub fn compose(opts: CellOptions) -> Result<Composition, CellError> {
         scripted,
         transcript,
         key,
+        panel,
         nodes: run,
     } = opts;
     let (plant_cfg, pace) = match &robot {
@@ -242,7 +247,10 @@ pub fn compose(opts: CellOptions) -> Result<Composition, CellError> {
         c.add(nodes::Twin { predictor, clock: Clock::Wall });
     }
     if runs(NodeKind::Voice) {
-        c.add(nodes::Voice { decision: Some(decision), endpoint, listener, sink });
+        let panel = panel.map(|p| {
+            p.with_twin(hrc_panel::TwinModel { scene: scene.clone(), cfg: cfg.clone(), dynamics: robot_dynamics })
+        });
+        c.add(nodes::Voice { decision: Some(decision), endpoint, listener, sink, panel });
     }
     match robot {
         Robot::Sim { rtde, .. } if runs(NodeKind::Sim) => {

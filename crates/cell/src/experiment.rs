@@ -416,7 +416,13 @@ pub fn run_once(
     let mut c = Composition::new(None);
     c.add(controller(cfg, SolverChoice::ActiveSet, Clock::State, RobotDynamics::NOMINAL.latency_s)?);
     c.add(nodes::Twin { predictor, clock: Clock::State });
-    c.add(nodes::Voice { decision: None, endpoint: EndpointConfig::new(Some(verifier)), listener, sink: None });
+    c.add(nodes::Voice {
+        decision: None,
+        endpoint: EndpointConfig::new(Some(verifier)),
+        listener,
+        sink: None,
+        panel: None,
+    });
     let mut sim = Sim::new(plant, nodes::sim_config(Pace::Simulated { t0_utime: T0 }, Some(timeout_s)));
     let hook = conductor.clone();
     sim.hook = Some(Box::new(move |plant| hook.lock().unwrap_or_else(PoisonError::into_inner).step(plant)));

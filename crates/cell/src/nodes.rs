@@ -223,6 +223,17 @@ pub struct VoiceReport {
     pub decision: Option<(Stats, Vec<bool>)>,
     /// The endpoint's counters.
     pub endpoint: Arc<EndpointStats>,
+    /// The panel's, if it ran.
+    pub panel: Option<PanelReport>,
+}
+
+/// What the operator panel did.
+#[derive(Debug, Clone)]
+pub struct PanelReport {
+    /// Its server's counters.
+    pub stats: Arc<hrc_panel::PanelStats>,
+    /// Its live view (frames rendered and dropped, time spent).
+    pub live: Arc<hrc_panel::Live>,
 }
 
 /// The communication layer and the decision layer in one node: the skill endpoint
@@ -237,6 +248,8 @@ pub struct Voice {
     pub listener: std::net::TcpListener,
     /// Robot-initiated speech.
     pub sink: Option<Box<dyn SpeechSink>>,
+    /// The operator panel, served beside the endpoint (`None`: no panel).
+    pub panel: Option<hrc_panel::PanelSetup>,
 }
 
 impl std::fmt::Debug for Voice {
@@ -251,7 +264,7 @@ impl Node for Voice {
     }
 
     fn run(self: Box<Self>, ctx: &NodeContext) -> Result<NodeReport, NodeFailure> {
-        let Voice { decision, endpoint, listener, sink } = *self;
+        let Voice { decision, endpoint, listener, sink, panel } = *self;
         let gateway = Arc::new(BusGateway::new(&ctx.lcm, ctx.signer.clone())?);
         let stats = Arc::new(EndpointStats::default());
         listener.set_nonblocking(true)?;
@@ -267,6 +280,8 @@ impl Node for Voice {
             };
             rt.spawn(hrc_comms::serve(listener, endpoint, gateway.clone(), stats.clone(), stop))
         };
+        let panel = panel.map(|p| hrc_panel::start(ctx, &rt, gateway.clone(), p)).transpose()?;
+        let panel_report = panel.as_ref().map(|p| PanelReport { stats: p.stats.clone(), live: p.live.clone() });
         let speech = match sink {
             None => None,
             Some(mut s) => {
@@ -300,10 +315,13 @@ impl Node for Voice {
         };
         ctx.shutdown.set();
         rt.block_on(server)??;
+        if let Some(p) = panel {
+            p.join(&rt)?;
+        }
         if let Some(t) = speech {
             let _ = t.join();
         }
-        Ok(NodeReport::Voice(VoiceReport { decision, endpoint: stats }))
+        Ok(NodeReport::Voice(VoiceReport { decision, endpoint: stats, panel: panel_report }))
     }
 }
 

@@ -1,4 +1,5 @@
-//! A small HTTP/1.1 client for the endpoint's callers (the scripted operator, tests).
+//! A small HTTP/1.1 client for the endpoint's and the panel's callers (the scripted
+//! operator, tests).
 
 use std::net::SocketAddr;
 use std::time::Duration;
@@ -59,8 +60,32 @@ impl std::error::Error for ClientError {
     }
 }
 
-/// One POST of `body` with `headers`; returns the status and the body.
+/// One POST of `body` with `headers` (JSON unless they name another content type);
+/// returns the status and the body.
 pub async fn post(
+    addr: SocketAddr,
+    path: &str,
+    headers: &[(&str, String)],
+    body: Vec<u8>,
+    timeout: Duration,
+) -> Result<(u16, Vec<u8>), ClientError> {
+    request(http::Method::POST, addr, path, headers, body, timeout).await
+}
+
+/// One GET with `headers`; returns the status and the body.
+pub async fn get(
+    addr: SocketAddr,
+    path: &str,
+    headers: &[(&str, String)],
+    timeout: Duration,
+) -> Result<(u16, Vec<u8>), ClientError> {
+    request(http::Method::GET, addr, path, headers, Vec::new(), timeout).await
+}
+
+/// One request of `method` on a new connection; a POST or a body goes as JSON unless
+/// `headers` name another content type, and `Host` is the address unless they name one.
+pub async fn request(
+    method: http::Method,
     addr: SocketAddr,
     path: &str,
     headers: &[(&str, String)],
@@ -75,8 +100,13 @@ pub async fn post(
         tokio::spawn(async move {
             let _ = conn.await;
         });
-        let mut req = http::Request::post(path).header(http::header::CONTENT_TYPE, "application/json; charset=utf-8");
-        if !headers.iter().any(|(k, _)| k.eq_ignore_ascii_case("host")) {
+        let named = |name: &str| headers.iter().any(|(k, _)| k.eq_ignore_ascii_case(name));
+        let json = (method == http::Method::POST || !body.is_empty()) && !named("content-type");
+        let mut req = http::Request::builder().method(method).uri(path);
+        if json {
+            req = req.header(http::header::CONTENT_TYPE, "application/json; charset=utf-8");
+        }
+        if !named("host") {
             req = req.header(http::header::HOST, addr.to_string());
         }
         for (k, v) in headers {
@@ -102,8 +132,11 @@ mod tests {
 
     #[test]
     fn a_refused_connection_keeps_the_os_error_as_its_source() {
-        // A port nobody listens on: bound, then closed.
-        let addr = std::net::TcpListener::bind("127.0.0.1:0").expect("bind").local_addr().expect("addr");
+        // A port bound and not listening, held for the whole test: a port freed at once can be taken
+        // by another test's server before the connection is tried.
+        let reserved = tokio::net::TcpSocket::new_v4().expect("socket");
+        reserved.bind("127.0.0.1:0".parse().expect("addr")).expect("bind");
+        let addr = reserved.local_addr().expect("addr");
         let e = runtime().block_on(post(addr, "/", &[], Vec::new(), Duration::from_secs(5))).expect_err("refused");
         assert!(matches!(&e, ClientError::Connect { addr: a, .. } if *a == addr), "{e:?}");
         assert!(e.source().is_some_and(|s| s.downcast_ref::<std::io::Error>().is_some()), "{e:?}");

@@ -1,33 +1,22 @@
 //! The Alexa custom-skill web endpoint on hyper 1.x: raw body (size-capped, read with a
 //! deadline), request verification on the raw bytes, the envelope turned into an
 //! operator request on the bus, and the decision layer's reply spoken back within
-//! Alexa's 8 s. A connection cap and graceful shutdown as in mini-redis.
-//!
-//! The endpoint faces the internet, and "Alexa, stop" is an ordinary request: a client
-//! that opens connections and sends nothing must not lock the operator out. So the cap
-//! is not a queue. Every connection is accepted; when the cap (or the per-client cap)
-//! is reached, the connection that has been idle longest (no request in flight) is
-//! closed to make room, and an idle connection is closed after `idle_timeout` anyway.
-//! A request in flight is never cut: only when every connection is busy does a new one
-//! wait for a free place.
+//! Alexa's 8 s. Connections are [`crate::server`]'s: capped, the longest idle one
+//! closed for a newcomer, graceful shutdown — the endpoint faces the internet, and
+//! "Alexa, stop" is an ordinary request that no idle client may lock out.
 
-use std::collections::HashMap;
-use std::convert::Infallible;
 use std::future::Future;
-use std::net::{IpAddr, SocketAddr};
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex, PoisonError};
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant, SystemTime};
 
 use hrc_alexa_verify::Verifier;
 use http::{Method, Request, Response, StatusCode};
 use http_body_util::{BodyExt, Full, Limited};
 use hyper::body::{Bytes, Incoming};
-use hyper::service::service_fn;
-use hyper_util::rt::{TokioIo, TokioTimer};
 use serde_json::Value;
 use tokio::net::TcpListener;
-use tokio::sync::{Notify, Semaphore, watch};
 
 use crate::alexa::{self, AlexaRequest, RequestKind};
 use crate::gateway::{Ask, BusGateway};
@@ -184,7 +173,7 @@ pub const PROPOSAL_REPROMPT: &str = "Shall I? Please say yes or no.";
 /// The reprompt after the skill is opened.
 pub const LAUNCH_REPROMPT: &str = "What should I do?";
 
-type Body = Full<Bytes>;
+use crate::server::{Body, Limits, Service};
 
 fn reply(status: StatusCode, body: Value) -> Response<Body> {
     let mut r = Response::new(Full::new(Bytes::from(body.to_string())));
@@ -203,92 +192,7 @@ struct Shared {
     gateway: Arc<BusGateway>,
     stats: Arc<EndpointStats>,
 }
-
-/// One open connection as the registry sees it.
-struct Conn {
-    peer: IpAddr,
-    /// Requests in flight on it.
-    busy: AtomicUsize,
-    /// When it last began or finished a request, ms since the endpoint started.
-    last_active_ms: AtomicU64,
-    /// Closes it (an idle connection, to make room).
-    close: Notify,
-    /// Told to close: no longer counted.
-    closing: AtomicBool,
-}
-
-/// Marks a request in flight on its connection for as long as it lives.
-struct InFlight<'a> {
-    conn: &'a Conn,
-    epoch: Instant,
-}
-
-impl<'a> InFlight<'a> {
-    fn new(conn: &'a Conn, epoch: Instant) -> Self {
-        conn.busy.fetch_add(1, Ordering::AcqRel);
-        conn.last_active_ms.store(ms_since(epoch), Ordering::Release);
-        InFlight { conn, epoch }
-    }
-}
-
-impl Drop for InFlight<'_> {
-    fn drop(&mut self) {
-        self.conn.last_active_ms.store(ms_since(self.epoch), Ordering::Release);
-        self.conn.busy.fetch_sub(1, Ordering::AcqRel);
-    }
-}
-
-fn ms_since(epoch: Instant) -> u64 {
-    u64::try_from(epoch.elapsed().as_millis()).unwrap_or(u64::MAX)
-}
-
-/// The open connections, to find the one to close when there is no room.
-#[derive(Default)]
-struct Registry {
-    conns: Mutex<HashMap<u64, Arc<Conn>>>,
-}
-
-impl Registry {
-    fn lock(&self) -> std::sync::MutexGuard<'_, HashMap<u64, Arc<Conn>>> {
-        self.conns.lock().unwrap_or_else(PoisonError::into_inner)
-    }
-
-    /// Closes the longest idle connection (of `peer` only, if given); false if every
-    /// one has a request in flight. Activity is kept to the millisecond, so a burst of
-    /// connections shares one time: among those the oldest (the lowest id, ids being
-    /// given in accept order) goes, never one picked by the map's order.
-    fn close_longest_idle(&self, peer: Option<IpAddr>) -> bool {
-        let conns = self.lock();
-        let idle = conns
-            .iter()
-            .filter(|(_, c)| {
-                peer.is_none_or(|p| c.peer == p)
-                    && c.busy.load(Ordering::Acquire) == 0
-                    && !c.closing.load(Ordering::Acquire)
-            })
-            .min_by_key(|(id, c)| (c.last_active_ms.load(Ordering::Acquire), **id));
-        match idle.map(|(_, c)| c) {
-            Some(c) => {
-                c.closing.store(true, Ordering::Release);
-                c.close.notify_one();
-                true
-            }
-            None => false,
-        }
-    }
-
-    fn count_of(&self, peer: IpAddr) -> usize {
-        self.lock().values().filter(|c| c.peer == peer && !c.closing.load(Ordering::Acquire)).count()
-    }
-}
-
-async fn handle(
-    shared: Arc<Shared>,
-    conn: Arc<Conn>,
-    epoch: Instant,
-    req: Request<Incoming>,
-) -> Result<Response<Body>, Infallible> {
-    let _in_flight = InFlight::new(&conn, epoch);
+async fn handle(shared: Arc<Shared>, req: Request<Incoming>) -> Response<Body> {
     // One deadline from arrival: reading, verification (a cold chain download included)
     // and the robot's reply share Alexa's budget.
     let arrived = Instant::now();
@@ -297,23 +201,23 @@ async fn handle(
         s.stats.bad_requests.fetch_add(1, Ordering::Relaxed);
         let mut r = refuse(StatusCode::METHOD_NOT_ALLOWED, "the skill endpoint accepts POST only");
         r.headers_mut().insert(http::header::ALLOW, http::HeaderValue::from_static("POST"));
-        return Ok(r);
+        return r;
     }
     let (parts, body) = req.into_parts();
     let body = match tokio::time::timeout(s.cfg.read_timeout, Limited::new(body, s.cfg.max_body_bytes).collect()).await
     {
         Err(_) => {
             s.stats.bad_requests.fetch_add(1, Ordering::Relaxed);
-            return Ok(refuse(StatusCode::REQUEST_TIMEOUT, "the body was not received in time"));
+            return refuse(StatusCode::REQUEST_TIMEOUT, "the body was not received in time");
         }
         Ok(Err(e)) => {
             s.stats.bad_requests.fetch_add(1, Ordering::Relaxed);
             let too_big = e.downcast_ref::<http_body_util::LengthLimitError>().is_some();
-            return Ok(if too_big {
+            return if too_big {
                 refuse(StatusCode::PAYLOAD_TOO_LARGE, "the body is too large")
             } else {
                 refuse(StatusCode::BAD_REQUEST, "the body could not be read")
-            });
+            };
         }
         Ok(Ok(b)) => b.to_bytes(),
     };
@@ -323,7 +227,7 @@ async fn handle(
             Err(e) => {
                 s.stats.refused.fetch_add(1, Ordering::Relaxed);
                 tracing::warn!("voice: refused a request: {e}");
-                return Ok(refuse(StatusCode::BAD_REQUEST, e.reason()));
+                return refuse(StatusCode::BAD_REQUEST, e.reason());
             }
         },
         None => {
@@ -332,7 +236,7 @@ async fn handle(
                 Ok(v) => v,
                 Err(_) => {
                     s.stats.bad_requests.fetch_add(1, Ordering::Relaxed);
-                    return Ok(refuse(StatusCode::BAD_REQUEST, "the body is not JSON"));
+                    return refuse(StatusCode::BAD_REQUEST, "the body is not JSON");
                 }
             }
         }
@@ -341,15 +245,14 @@ async fn handle(
         Ok(r) => r,
         Err(e) => {
             s.stats.bad_requests.fetch_add(1, Ordering::Relaxed);
-            return Ok(refuse(StatusCode::BAD_REQUEST, e.0));
+            return refuse(StatusCode::BAD_REQUEST, e.0);
         }
     };
     let left = s.cfg.reply_timeout.saturating_sub(arrived.elapsed()).max(Duration::from_millis(100));
     let answer = answer(s, request, left).await;
     s.stats.answered.fetch_add(1, Ordering::Relaxed);
-    Ok(reply(StatusCode::OK, answer))
+    reply(StatusCode::OK, answer)
 }
-
 async fn answer(s: &Shared, request: AlexaRequest, reply_within: Duration) -> Value {
     let (intent, slots, launch) = match request.kind {
         RequestKind::SessionEnded { reason, error } => {
@@ -395,62 +298,19 @@ async fn answer(s: &Shared, request: AlexaRequest, reply_within: Duration) -> Va
     }
 }
 
-/// One connection, HTTP/1.1, until it closes, is closed for being idle, or the endpoint
-/// shuts down (then the request in flight is finished).
-async fn serve_io<I>(io: I, shared: Arc<Shared>, conn: Arc<Conn>, epoch: Instant, mut closing: watch::Receiver<bool>)
-where
-    I: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send + 'static,
-{
-    let read_timeout = shared.cfg.read_timeout;
-    let idle_timeout = shared.cfg.idle_timeout;
-    let (svc_shared, svc_conn) = (shared.clone(), conn.clone());
-    let service = service_fn(move |req| handle(svc_shared.clone(), svc_conn.clone(), epoch, req));
-    let http = hyper::server::conn::http1::Builder::new()
-        .timer(TokioTimer::new())
-        .header_read_timeout(read_timeout)
-        .serve_connection(TokioIo::new(io), service);
-    tokio::pin!(http);
-    let closed = async move {
-        loop {
-            let now_closing = *closing.borrow();
-            if now_closing || closing.changed().await.is_err() {
-                break;
-            }
-        }
-    };
-    tokio::select! {
-        _ = http.as_mut() => {}
-        _ = idle(&conn, epoch, idle_timeout) => {
-            shared.stats.idle_closed.fetch_add(1, Ordering::Relaxed);
-        }
-        _ = closed => {
-            http.as_mut().graceful_shutdown();
-            let _ = http.await;
-        }
+impl Service for Shared {
+    fn call(
+        self: &Arc<Self>,
+        req: Request<Incoming>,
+        _peer: SocketAddr,
+    ) -> impl Future<Output = Response<Body>> + Send {
+        handle(self.clone(), req)
     }
-}
-
-/// Completes when `conn` is to be closed for idleness: told to make room while it has
-/// no request in flight, or without one for `timeout`.
-async fn idle(conn: &Conn, epoch: Instant, timeout: Duration) {
-    let timeout_ms = u64::try_from(timeout.as_millis()).unwrap_or(u64::MAX);
-    loop {
-        let since = ms_since(epoch).saturating_sub(conn.last_active_ms.load(Ordering::Acquire));
-        let wait = Duration::from_millis(timeout_ms.saturating_sub(since).max(1));
-        tokio::select! {
-            _ = conn.close.notified() => {}
-            _ = tokio::time::sleep(wait) => {
-                let since = ms_since(epoch).saturating_sub(conn.last_active_ms.load(Ordering::Acquire));
-                if since < timeout_ms {
-                    continue;
-                }
-            }
-        }
-        if conn.busy.load(Ordering::Acquire) == 0 {
-            return;
-        }
-        // A request began meanwhile: it is not cut, and the connection counts again.
-        conn.closing.store(false, Ordering::Release);
+    fn refused_connection(&self) {
+        self.stats.bad_requests.fetch_add(1, Ordering::Relaxed);
+    }
+    fn idle_closed(&self) {
+        self.stats.idle_closed.fetch_add(1, Ordering::Relaxed);
     }
 }
 
@@ -463,95 +323,12 @@ pub async fn serve(
     stats: Arc<EndpointStats>,
     shutdown: impl Future<Output = ()>,
 ) -> std::io::Result<()> {
-    let limit = Arc::new(Semaphore::new(cfg.max_connections.max(1)));
-    let per_client = cfg.max_connections_per_client.max(1);
-    let read_timeout = cfg.read_timeout;
-    let tls = cfg.tls.clone().map(tokio_rustls::TlsAcceptor::from);
-    let shared = Arc::new(Shared { cfg, gateway, stats });
-    let registry = Arc::new(Registry::default());
-    let epoch = Instant::now();
-    let (closing_tx, closing_rx) = watch::channel(false);
-    let mut tasks = tokio::task::JoinSet::new();
-    let mut next_id = 0u64;
-    tokio::pin!(shutdown);
-    loop {
-        let (stream, peer): (_, SocketAddr) = tokio::select! {
-            _ = &mut shutdown => break,
-            a = listener.accept() => match a {
-                Ok(a) => a,
-                Err(e) => {
-                    // Out of descriptors and the like: back off instead of spinning.
-                    tracing::warn!("voice: accept failed: {e}");
-                    tokio::time::sleep(Duration::from_millis(50)).await;
-                    continue;
-                }
-            },
-        };
-        while tasks.try_join_next().is_some() {}
-        let _ = stream.set_nodelay(true);
-        // Room for it: one of this client's idle connections goes when the client is at
-        // its cap, the longest idle of all when the endpoint is.
-        if registry.count_of(peer.ip()) >= per_client && !registry.close_longest_idle(Some(peer.ip())) {
-            // Every connection of this client has a request in flight.
-            shared.stats.bad_requests.fetch_add(1, Ordering::Relaxed);
-            continue;
-        }
-        let permit = match limit.clone().try_acquire_owned() {
-            Ok(p) => Some(p),
-            Err(_) => {
-                registry.close_longest_idle(None);
-                None
-            }
-        };
-        next_id += 1;
-        let id = next_id;
-        let conn = Arc::new(Conn {
-            peer: peer.ip(),
-            busy: AtomicUsize::new(0),
-            last_active_ms: AtomicU64::new(ms_since(epoch)),
-            close: Notify::new(),
-            closing: AtomicBool::new(false),
-        });
-        registry.lock().insert(id, conn.clone());
-        let (shared, closing, tls, limit, registry) =
-            (shared.clone(), closing_rx.clone(), tls.clone(), limit.clone(), registry.clone());
-        tasks.spawn(async move {
-            // The place of a closed idle connection, or of one that finishes; a
-            // connection that gets none within the read deadline is dropped.
-            let permit = match permit {
-                Some(p) => Some(p),
-                None => tokio::time::timeout(read_timeout, limit.acquire_owned()).await.ok().and_then(Result::ok),
-            };
-            if let Some(_permit) = permit {
-                match tls {
-                    None => serve_io(stream, shared, conn, epoch, closing).await,
-                    Some(acceptor) => {
-                        let handshake = tokio::time::timeout(read_timeout, acceptor.accept(stream));
-                        tokio::select! {
-                            h = handshake => match h {
-                                Ok(Ok(s)) => serve_io(s, shared, conn, epoch, closing).await,
-                                Ok(Err(_)) | Err(_) => {
-                                    shared.stats.bad_requests.fetch_add(1, Ordering::Relaxed);
-                                }
-                            },
-                            _ = idle(&conn, epoch, shared.cfg.idle_timeout) => {
-                                shared.stats.idle_closed.fetch_add(1, Ordering::Relaxed);
-                            }
-                        }
-                    }
-                }
-            }
-            registry.lock().remove(&id);
-        });
-    }
-    let _ = closing_tx.send(true);
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while !tasks.is_empty() {
-        let left = deadline.saturating_duration_since(Instant::now());
-        if tokio::time::timeout(left, tasks.join_next()).await.is_err() {
-            tasks.abort_all();
-            break;
-        }
-    }
-    Ok(())
+    let limits = Limits {
+        read_timeout: cfg.read_timeout,
+        max_connections: cfg.max_connections,
+        max_connections_per_client: cfg.max_connections_per_client,
+        idle_timeout: cfg.idle_timeout,
+        tls: cfg.tls.clone(),
+    };
+    crate::server::serve(listener, limits, Arc::new(Shared { cfg, gateway, stats }), shutdown).await
 }

@@ -10,6 +10,8 @@
 //! - [`signer`]: [`signer::LocalSigner`], a local stand-in for Alexa's request signing
 //!   (a throw-away root and an `echo-api.amazon.com` leaf), so that scripted runs and
 //!   tests pass every verification rule;
+//! - [`server`]: the HTTP/1.1 server under the endpoint and the operator panel
+//!   (connection caps that close the longest idle connection, TLS, graceful shutdown);
 //! - [`client`]: [`client::post`], a small HTTP/1.1 client for the endpoint's callers
 //!   (the scripted operator, tests).
 
@@ -18,6 +20,7 @@ pub mod client;
 pub mod endpoint;
 pub mod gateway;
 pub mod intents;
+pub mod server;
 pub mod signer;
 pub mod sinks;
 

@@ -12,7 +12,9 @@
 //! - [`prediction_views`]: a prediction's start, its nominal rollout's end, each verified
 //!   alternative and an overview with a legend (`hrc predict --render`);
 //! - [`animation`]: the rollout the robot proposes, frame by frame;
-//! - [`comparison`]: a predicted against a recorded tool path (`hrc validate --render`).
+//! - [`comparison`]: a predicted against a recorded tool path (`hrc validate --render`);
+//! - [`live`]: the synced cell with the zones and a proposal's path, for the operator
+//!   panel (a smaller renderer, [`CellRenderer::with_size`]).
 //!
 //! Every path is a traced rollout ([`Predictor::trace`]) or a recorded one, never
 //! redrawn from anything else, so a picture shows what was predicted or what happened.
@@ -71,15 +73,19 @@ pub enum RenderError {
         /// The scene's cameras.
         known: String,
     },
-    /// The scene's offscreen buffer is smaller than a picture.
+    /// The scene's offscreen buffer is smaller than a picture (or a picture is empty).
     #[error(
-        "the scene's offscreen buffer is {width}×{height}; pictures need {WIDTH}×{HEIGHT} (<visual><global offwidth offheight>)"
+        "the scene's offscreen buffer is {width}×{height}; pictures need {need_width}×{need_height} (<visual><global offwidth offheight>)"
     )]
     Buffer {
         /// Its width, px.
         width: i32,
         /// Its height, px.
         height: i32,
+        /// The picture's width, px.
+        need_width: usize,
+        /// The picture's height, px.
+        need_height: usize,
     },
     /// The scene could not be loaded.
     #[error(transparent)]
@@ -125,11 +131,23 @@ pub struct Picture {
     pub rgb: Vec<u8>,
 }
 
+/// How a renderer lights the cell.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Finish {
+    /// As the scene says: its lights cast shadows.
+    Full,
+    /// No shadows: MuJoCo's shadow pass renders the scene once more per light, which
+    /// on a software rasteriser is most of a frame's cost (the live view's choice).
+    Draft,
+}
+
 /// The cell, drawn headless.
 pub struct CellRenderer {
     data: MjData<Box<MjModel>>,
     index: CellIndex,
     renderer: MjRenderer,
+    width: usize,
+    height: usize,
 }
 
 impl std::fmt::Debug for CellRenderer {
@@ -139,13 +157,41 @@ impl std::fmt::Debug for CellRenderer {
 }
 
 impl CellRenderer {
-    /// A renderer of `scene` from its camera `camera` (default [`DEFAULT_CAMERA`]).
+    /// A renderer of `scene` from its camera `camera` (default [`DEFAULT_CAMERA`]), of
+    /// [`WIDTH`] × [`HEIGHT`] pictures.
     pub fn new(scene: &Scene, camera: Option<&str>) -> Result<Self, RenderError> {
+        Self::with_size(scene, camera, WIDTH, HEIGHT, Finish::Full)
+    }
+
+    /// A renderer of `width` × `height` pictures (at most the scene's offscreen buffer):
+    /// the operator panel's live view is smaller, as a software rasteriser pays per pixel.
+    pub fn with_size(
+        scene: &Scene,
+        camera: Option<&str>,
+        width: usize,
+        height: usize,
+        finish: Finish,
+    ) -> Result<Self, RenderError> {
         let mut model = scene.compile()?;
+        if finish == Finish::Draft {
+            // SAFETY: `light_castshadow` has `nlight` entries in a model this renderer
+            // owns; nothing else reads it yet.
+            unsafe {
+                let m = model.ffi_mut();
+                for i in 0..usize::try_from(m.nlight).unwrap_or(0) {
+                    *m.light_castshadow.add(i) = false;
+                }
+            }
+        }
         let index = CellIndex::resolve(&mut model)?;
         let global = &model.ffi().vis.global;
-        if (global.offwidth as usize) < WIDTH || (global.offheight as usize) < HEIGHT {
-            return Err(RenderError::Buffer { width: global.offwidth, height: global.offheight });
+        if (global.offwidth as usize) < width || (global.offheight as usize) < height || width == 0 || height == 0 {
+            return Err(RenderError::Buffer {
+                width: global.offwidth,
+                height: global.offheight,
+                need_width: width,
+                need_height: height,
+            });
         }
         let name = camera.unwrap_or(DEFAULT_CAMERA);
         let Some(cam) = model.name_to_id(MjtObjBase::mjOBJ_CAMERA, name) else {
@@ -160,8 +206,8 @@ impl CellRenderer {
         opts.geomgroup[ARM_GEOM_GROUP] = 1;
         let renderer = MjRenderer::builder()
             .opts(opts)
-            .width(WIDTH as u32)
-            .height(HEIGHT as u32)
+            .width(width as u32)
+            .height(height as u32)
             .num_visual_user_geom(MAX_USER_GEOMS as u32)
             .camera(MjvCamera::new_fixed(cam))
             .build(&model)
@@ -173,7 +219,7 @@ impl CellRenderer {
         if data.model().ffi().nkey > 0 {
             let _ = data.reset_keyframe(0);
         }
-        Ok(CellRenderer { data, index, renderer })
+        Ok(CellRenderer { data, index, renderer, width, height })
     }
 
     /// The cell with the arm at `q_rad`, the bodies where `bodies` has them (the others
@@ -200,7 +246,7 @@ impl CellRenderer {
         draw(scene, overlay);
         self.renderer.render().map_err(RenderError::Render)?;
         let rgb = self.renderer.rgb_flat().map(<[u8]>::to_vec).unwrap_or_default();
-        Ok(Picture { width: WIDTH, height: HEIGHT, rgb })
+        Ok(Picture { width: self.width, height: self.height, rgb })
     }
 }
 
@@ -364,7 +410,7 @@ pub fn prediction_views(
     };
     let mut picture = r.render(&snap.q_rad, &snap.bodies, &overview)?;
     let legend: Vec<(String, [f32; 4])> = runs.iter().map(|run| (run.label.clone(), run.rgba)).collect();
-    picture.rgb = legend_over(picture.rgb, &legend);
+    picture = legend_over(picture, &legend);
     views.push(View { name: "overview".into(), picture });
     Ok(views)
 }
@@ -419,19 +465,50 @@ fn shells(cfg: &CellConfig, snap: &Snapshot, clearance_m: &[f64], t_s: f64) -> V
 
 /// The legend (a colour swatch and a line per path) drawn over the bottom-left corner
 /// of a picture.
-fn legend_over(rgb: Vec<u8>, lines: &[(String, [f32; 4])]) -> Vec<u8> {
+fn legend_over(picture: Picture, lines: &[(String, [f32; 4])]) -> Picture {
     let byte = |v: f32| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
-    let mut f = hrc_plot::Figure::new(WIDTH as u32, HEIGHT as u32);
+    let Picture { width, height: h, rgb } = picture;
+    let mut f = hrc_plot::Figure::new(width as u32, h as u32);
     let longest = lines.iter().map(|(t, _)| t.chars().count()).max().unwrap_or(0) as f64;
     let height = 16.0 + 26.0 * lines.len() as f64;
-    let top = HEIGHT as f64 - 16.0 - height;
+    let top = h as f64 - 16.0 - height;
     f.rect(16.0, top, 56.0 + 12.0 * longest, height, [255, 255, 255]);
     for (k, (text, rgba)) in lines.iter().enumerate() {
         let y = top + 8.0 + 26.0 * k as f64;
         f.rect(26.0, y + 2.0, 22.0, 10.0, [byte(rgba[0]), byte(rgba[1]), byte(rgba[2])]);
         f.text(58.0, y, text.clone(), [20, 20, 20]);
     }
-    f.raster_over(rgb)
+    Picture { width, height: h, rgb: f.raster_over(rgb) }
+}
+
+/// What the operator panel's live view draws over the synced cell.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LiveOverlay {
+    /// The goal of the task under way or proposed, world frame, m.
+    pub goal_m: Option<[f64; 3]>,
+    /// The clearances in force or proposed, per configured object (configuration order),
+    /// m; empty: no zones drawn.
+    pub clearance_m: Vec<f64>,
+    /// The proposed (or accepted) rollout's tool path, world frame, m, traced by
+    /// [`Predictor::trace`].
+    pub path: Vec<[f64; 3]>,
+}
+
+/// The cell as the twin has it synced (`snap`), for the operator panel: the arm, the
+/// bodies, every clearance zone of `shown`, its goal and its path in the colour of the
+/// first alternative (the one a proposal offers).
+pub fn live(
+    r: &mut CellRenderer,
+    cfg: &CellConfig,
+    snap: &Snapshot,
+    shown: &LiveOverlay,
+) -> Result<Picture, RenderError> {
+    let overlay = Overlay {
+        paths: if shown.path.is_empty() { Vec::new() } else { vec![(shown.path.clone(), ALTERNATIVE_RGBA[0])] },
+        markers: shown.goal_m.map(|g| (g, GOAL_RGBA)).into_iter().collect(),
+        shells: if shown.clearance_m.is_empty() { Vec::new() } else { shells(cfg, snap, &shown.clearance_m, 0.0) },
+    };
+    r.render(&snap.q_rad, &snap.bodies, &overlay)
 }
 
 /// Time between the frames of an animation, s.
@@ -494,6 +571,6 @@ pub fn comparison(
     let mut picture = r.render(&snap.q_rad, &snap.bodies, &overlay)?;
     let legend =
         [("predicted by the twin".to_owned(), NOMINAL_RGBA), ("recorded in the log".to_owned(), recorded_rgba)];
-    picture.rgb = legend_over(picture.rgb, &legend);
+    picture = legend_over(picture, &legend);
     Ok(picture)
 }

@@ -281,6 +281,53 @@ fn refusal(request_id: i64, code: i8, reason: String) -> hrc::PredictionResult {
     }
 }
 
+/// Why a prediction request has nothing to predict.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum RequestRefusal {
+    /// The task breaks the task rules ([`task_from_msg`]).
+    Task(hrc_control::TaskRejection),
+    /// The task has no goal (a stop or a hold).
+    NoGoal,
+}
+
+/// What a prediction request asks the predictor, under the task rules the controller
+/// applies too.
+pub fn request_spec(cfg: &CellConfig, req: &hrc::PredictionRequest) -> Result<PredictionSpec, RequestRefusal> {
+    let task = task_from_msg(cfg, &req.task).map_err(RequestRefusal::Task)?;
+    let goal = task.goal_world_m.ok_or(RequestRefusal::NoGoal)?;
+    Ok(PredictionSpec {
+        goal_m: goal.into(),
+        tolerance_m: task.tolerance_m,
+        speed_scale: task.speed_scale,
+        clearance_m: task.clearance_m.clone(),
+        horizon_s: req.horizon_s,
+        allow_relaxation: req.allow_relaxation,
+        max_alternatives: usize::try_from(req.max_alternatives).unwrap_or(0),
+    })
+}
+
+/// The request `asked` with the limits of `alt`, an alternative of its result on the wire
+/// ([`result_msg`]'s `clearance:BODY` and `speed_scale` limits), and no search: what
+/// [`Predictor::trace`] runs to give that alternative's path (as
+/// [`crate::predictor::Alternative::spec`] does for one in memory). A limit the message
+/// does not carry keeps the value asked.
+pub fn alternative_spec(cfg: &CellConfig, asked: &PredictionSpec, alt: &hrc::Alternative) -> PredictionSpec {
+    let value = |name: &str| alt.limits.iter().find(|l| l.name == name).map(|l| l.value).filter(|v| v.is_finite());
+    let clearance_m = cfg
+        .obstacles
+        .iter()
+        .zip(&asked.clearance_m)
+        .map(|(o, asked)| value(&format!("clearance:{}", o.body)).unwrap_or(*asked))
+        .collect();
+    PredictionSpec {
+        clearance_m,
+        speed_scale: value("speed_scale").unwrap_or(asked.speed_scale),
+        allow_relaxation: false,
+        ..asked.clone()
+    }
+}
+
 /// Answers one request from the synchronised state.
 pub fn answer(
     predictor: &Predictor,
@@ -296,31 +343,18 @@ pub fn answer(
             format!("I cannot check that now: {why}."),
         );
     }
-    let task = match task_from_msg(cfg, &req.task) {
-        Ok(t) => t,
+    let spec = match request_spec(cfg, req) {
+        Ok(s) => s,
         Err(e) => {
             return refusal(
                 req.request_id,
                 hrc::PredictionResult::REASON_INVALID_REQUEST,
-                format!("I cannot do that: {}.", e.reason),
+                match e {
+                    RequestRefusal::Task(t) => format!("I cannot do that: {}.", t.reason),
+                    RequestRefusal::NoGoal => "There is no goal to check.".into(),
+                },
             );
         }
-    };
-    let Some(goal) = task.goal_world_m else {
-        return refusal(
-            req.request_id,
-            hrc::PredictionResult::REASON_INVALID_REQUEST,
-            "There is no goal to check.".into(),
-        );
-    };
-    let spec = PredictionSpec {
-        goal_m: goal.into(),
-        tolerance_m: task.tolerance_m,
-        speed_scale: task.speed_scale,
-        clearance_m: task.clearance_m.clone(),
-        horizon_s: req.horizon_s,
-        allow_relaxation: req.allow_relaxation,
-        max_alternatives: usize::try_from(req.max_alternatives).unwrap_or(0),
     };
     match predictor.predict(&sync.snapshot(), &spec) {
         Ok(p) => result_msg(req.request_id, &p, cfg),
