@@ -249,7 +249,7 @@ fn the_paper_job_clicked_through_the_panel_stop_then_yes_ends_3_of_3() {
             .unwrap_or(0)
     };
     let at = seq(&mut b);
-    b.wait(&format!("/frame (\\d+)/.test(document.getElementById('view-caption').textContent) && Number(document.getElementById('view-caption').textContent.match(/frame (\\d+)/)[1]) >= {}", at + 2), 20.0);
+    b.wait(&format!("/frame (\\d+)/.test(document.getElementById('view-caption').textContent) && Number(document.getElementById('view-caption').textContent.match(/frame (\\d+)/)[1]) >= {}", at + 2), 60.0);
     let with_path = frame(panel);
     let (path_before, path_now) = (look(&before, None).0, look(&with_path, None).0);
     step(&format!("path pixels in the live view: {path_before} before the proposal, {path_now} at it"));

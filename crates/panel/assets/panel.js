@@ -140,7 +140,9 @@ function showState(s) {
   const live = s.live;
   if (live.status !== 'running') {
     setText($('view-caption'), 'live view ' + live.status);
-  } else if (live.frame != null) {
+  } else if (live.frame == null) {
+    setText($('view-caption'), 'live view: waiting for the robot\'s state');
+  } else {
     setText($('view-caption'), 'live view: frame ' + live.frame + ', rendered in ' + live.render_ms + ' ms, ' +
       live.dropped + ' dropped');
     if (live.frame !== shownFrame) loadFrame(live.frame);
