@@ -242,7 +242,7 @@ pub fn run(global: &Global, args: &UpArgs) -> anyhow::Result<()> {
         scenario.name,
         scenario.tasks.len(),
         mode_name(mode),
-        if endpoint_cfg.tls.is_some() { "https" } else { "http" },
+        if endpoint_cfg.limits.tls.is_some() { "https" } else { "http" },
         verification.what,
         match &key {
             Some(k) => format!(", cell key {}", k.fingerprint()),

@@ -225,7 +225,7 @@ pub fn endpoint_config(opts: &VoiceOptions, v: &Verification) -> anyhow::Result<
         _ => bail!("give both --tls-cert and --tls-key, or neither"),
     };
     let mut e = hrc_comms::EndpointConfig::new(v.verifier.clone());
-    e.tls = tls;
+    e.limits.tls = tls;
     Ok(e)
 }
 
@@ -290,7 +290,7 @@ pub fn run_voice(global: &Global, args: &VoiceArgs) -> anyhow::Result<()> {
         scenario.name,
         scenario.tasks.len(),
         mode_name(mode),
-        if endpoint.tls.is_some() { "https" } else { "http" },
+        if endpoint.limits.tls.is_some() { "https" } else { "http" },
         verification.what,
         bus.url
     );

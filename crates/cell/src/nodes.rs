@@ -223,17 +223,6 @@ pub struct VoiceReport {
     pub decision: Option<(Stats, Vec<bool>)>,
     /// The endpoint's counters.
     pub endpoint: Arc<EndpointStats>,
-    /// The panel's, if it ran.
-    pub panel: Option<PanelReport>,
-}
-
-/// What the operator panel did.
-#[derive(Debug, Clone)]
-pub struct PanelReport {
-    /// Its server's counters.
-    pub stats: Arc<hrc_panel::PanelStats>,
-    /// Its live view (frames rendered and dropped, time spent).
-    pub live: Arc<hrc_panel::Live>,
 }
 
 /// The communication layer and the decision layer in one node: the skill endpoint
@@ -281,7 +270,6 @@ impl Node for Voice {
             rt.spawn(hrc_comms::serve(listener, endpoint, gateway.clone(), stats.clone(), stop))
         };
         let panel = panel.map(|p| hrc_panel::start(ctx, &rt, gateway.clone(), p)).transpose()?;
-        let panel_report = panel.as_ref().map(|p| PanelReport { stats: p.stats.clone(), live: p.live.clone() });
         let speech = match sink {
             None => None,
             Some(mut s) => {
@@ -321,7 +309,7 @@ impl Node for Voice {
         if let Some(t) = speech {
             let _ = t.join();
         }
-        Ok(NodeReport::Voice(VoiceReport { decision, endpoint: stats, panel: panel_report }))
+        Ok(NodeReport::Voice(VoiceReport { decision, endpoint: stats }))
     }
 }
 

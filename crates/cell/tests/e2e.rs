@@ -17,6 +17,9 @@ use hrc_decision::Mode;
 use hrc_msgs::{AnyMessage, channels, hrc};
 use hrc_node::Shutdown;
 
+mod common;
+use common::wait_phase;
+
 /// One pick and one place; the TurtleBot stands beside the place from the start, so the
 /// place needs a relaxation.
 const BLOCKED_PLACE: &str = r#"
@@ -87,21 +90,6 @@ impl Cell {
         let decision = report.decision.clone().expect("the decision layer ran here");
         (report, decision)
     }
-}
-
-/// Waits for a decision state with `phase`, returning it.
-fn wait_phase(states: &Subscription<hrc::DecisionState>, phase: i8, timeout_s: f64) -> hrc::DecisionState {
-    let deadline = Instant::now() + Duration::from_secs_f64(timeout_s);
-    let mut last = None;
-    while Instant::now() < deadline {
-        if let Ok(Some(Ok(s))) = states.recv_timeout(Duration::from_millis(50)) {
-            if s.msg.state == phase {
-                return s.msg;
-            }
-            last = Some(s.msg);
-        }
-    }
-    panic!("phase {phase} not reached within {timeout_s} s; last state {last:?}");
 }
 
 fn start_job(c: &mut Cell, states: &Subscription<hrc::DecisionState>) {

@@ -23,6 +23,9 @@ use hrc_msgs::{AnyMessage, channels, hrc};
 use hrc_node::Shutdown;
 use serde_json::{Value, json};
 
+mod common;
+use common::wait_phase;
+
 const TOKEN: &str = "panel-test-token-0123456789";
 
 /// The headless browser behind the driver script.
@@ -94,20 +97,6 @@ impl Drop for Browser {
 fn chromium() -> Option<PathBuf> {
     let candidates = [std::env::var("HRC_CHROMIUM").ok(), Some("/usr/bin/chromium".into())];
     candidates.into_iter().flatten().map(PathBuf::from).find(|p| p.exists())
-}
-
-fn wait_phase(states: &Subscription<hrc::DecisionState>, phase: i8, timeout_s: f64) -> hrc::DecisionState {
-    let deadline = Instant::now() + Duration::from_secs_f64(timeout_s);
-    let mut last = None;
-    while Instant::now() < deadline {
-        if let Ok(Some(Ok(s))) = states.recv_timeout(Duration::from_millis(50)) {
-            if s.msg.state == phase {
-                return s.msg;
-            }
-            last = Some(s.msg);
-        }
-    }
-    panic!("phase {phase} not reached within {timeout_s} s; last state {last:?}");
 }
 
 /// An RGB(A) PNG's pixels, row by row, and its width.

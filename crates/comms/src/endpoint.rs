@@ -21,6 +21,7 @@ use tokio::net::TcpListener;
 use crate::alexa::{self, AlexaRequest, RequestKind};
 use crate::gateway::{Ask, BusGateway};
 use crate::intents;
+use crate::server::{Body, Limits, Service};
 
 /// How the endpoint behaves.
 pub struct EndpointConfig {
@@ -31,17 +32,10 @@ pub struct EndpointConfig {
     pub reply_timeout: Duration,
     /// Largest accepted body, bytes.
     pub max_body_bytes: usize,
-    /// Deadline for reading the headers and the body.
-    pub read_timeout: Duration,
-    /// Connections open at once; at the cap the longest idle one is closed for a new one.
-    pub max_connections: usize,
-    /// Connections open at once from one address, the same way.
-    pub max_connections_per_client: usize,
-    /// A connection without a request in flight for this long is closed.
-    pub idle_timeout: Duration,
-    /// Serve HTTPS with this certificate and key (`None`: plain HTTP behind a
-    /// TLS-terminating tunnel or proxy).
-    pub tls: Option<Arc<tokio_rustls::rustls::ServerConfig>>,
+    /// Its connections (the read deadline is also the body's); `limits.tls` serves HTTPS
+    /// with a certificate and key (`None`: plain HTTP behind a TLS-terminating tunnel or
+    /// proxy).
+    pub limits: Limits,
 }
 
 impl std::fmt::Debug for EndpointConfig {
@@ -50,11 +44,7 @@ impl std::fmt::Debug for EndpointConfig {
             .field("verification", &self.verifier.is_some())
             .field("reply_timeout", &self.reply_timeout)
             .field("max_body_bytes", &self.max_body_bytes)
-            .field("read_timeout", &self.read_timeout)
-            .field("max_connections", &self.max_connections)
-            .field("max_connections_per_client", &self.max_connections_per_client)
-            .field("idle_timeout", &self.idle_timeout)
-            .field("tls", &self.tls.is_some())
+            .field("limits", &self.limits)
             .finish()
     }
 }
@@ -67,11 +57,13 @@ impl EndpointConfig {
             verifier,
             reply_timeout: Duration::from_secs(6),
             max_body_bytes: 64 * 1024,
-            read_timeout: Duration::from_secs(10),
-            max_connections: 64,
-            max_connections_per_client: 16,
-            idle_timeout: Duration::from_secs(5),
-            tls: None,
+            limits: Limits {
+                read_timeout: Duration::from_secs(10),
+                max_connections: 64,
+                max_connections_per_client: 16,
+                idle_timeout: Duration::from_secs(5),
+                tls: None,
+            },
         }
     }
 }
@@ -173,8 +165,6 @@ pub const PROPOSAL_REPROMPT: &str = "Shall I? Please say yes or no.";
 /// The reprompt after the skill is opened.
 pub const LAUNCH_REPROMPT: &str = "What should I do?";
 
-use crate::server::{Body, Limits, Service};
-
 fn reply(status: StatusCode, body: Value) -> Response<Body> {
     let mut r = Response::new(Full::new(Bytes::from(body.to_string())));
     *r.status_mut() = status;
@@ -204,7 +194,8 @@ async fn handle(shared: Arc<Shared>, req: Request<Incoming>) -> Response<Body> {
         return r;
     }
     let (parts, body) = req.into_parts();
-    let body = match tokio::time::timeout(s.cfg.read_timeout, Limited::new(body, s.cfg.max_body_bytes).collect()).await
+    let body = match tokio::time::timeout(s.cfg.limits.read_timeout, Limited::new(body, s.cfg.max_body_bytes).collect())
+        .await
     {
         Err(_) => {
             s.stats.bad_requests.fetch_add(1, Ordering::Relaxed);
@@ -323,12 +314,6 @@ pub async fn serve(
     stats: Arc<EndpointStats>,
     shutdown: impl Future<Output = ()>,
 ) -> std::io::Result<()> {
-    let limits = Limits {
-        read_timeout: cfg.read_timeout,
-        max_connections: cfg.max_connections,
-        max_connections_per_client: cfg.max_connections_per_client,
-        idle_timeout: cfg.idle_timeout,
-        tls: cfg.tls.clone(),
-    };
+    let limits = cfg.limits.clone();
     crate::server::serve(listener, limits, Arc::new(Shared { cfg, gateway, stats }), shutdown).await
 }

@@ -148,7 +148,7 @@ async fn session_end_unknown_types_and_can_fulfill_have_no_side_effects() {
 async fn a_missing_reply_is_answered_in_time_and_wrong_requests_get_http_errors() {
     let mut cfg = insecure();
     cfg.reply_timeout = Duration::from_millis(300);
-    cfg.read_timeout = Duration::from_millis(300);
+    cfg.limits.read_timeout = Duration::from_millis(300);
     let e = start(cfg).await;
     let (status, v) = post_json(e.addr, envelope(Some(("SilentIntent", &[])))).await;
     assert_eq!(status, 200);
@@ -190,7 +190,7 @@ async fn a_missing_reply_is_answered_in_time_and_wrong_requests_get_http_errors(
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn one_connection_at_a_time_and_shutdown_finishes_the_request_in_flight() {
     let mut cfg = insecure();
-    cfg.max_connections = 1;
+    cfg.limits.max_connections = 1;
     let e = start(cfg).await;
     let addr = e.addr;
     let slow = tokio::spawn(async move { post_json(addr, envelope(Some(("SlowIntent", &[])))).await });
@@ -238,7 +238,7 @@ async fn https_with_a_configured_certificate() {
     write("cert.pem", leaf.signed_by(&key, &rcgen::Issuer::from_params(&ca, &ca_key)).expect("leaf").pem());
     write("key.pem", key.serialize_pem());
     let mut cfg = insecure();
-    cfg.tls = Some(hrc_comms::tls_config(&dir.join("cert.pem"), &dir.join("key.pem")).expect("tls"));
+    cfg.limits.tls = Some(hrc_comms::tls_config(&dir.join("cert.pem"), &dir.join("key.pem")).expect("tls"));
     let missing = hrc_comms::tls_config(&dir.join("cert.pem"), &dir.join("missing.pem")).expect_err("no key file");
     assert!(matches!(&missing, hrc_comms::TlsConfigError::Pem { path, .. } if path.ends_with("missing.pem")));
     assert!(std::error::Error::source(&missing).is_some(), "{missing:?}");
@@ -307,9 +307,9 @@ async fn two_hundred_idle_connections_do_not_lock_the_operator_out() {
     // The idle timeout and the read deadline far beyond the test: only making room by
     // closing the longest idle connections can let the request through.
     let mut cfg = insecure();
-    cfg.idle_timeout = Duration::from_secs(120);
-    cfg.read_timeout = Duration::from_secs(120);
-    let (cap, per_client) = (cfg.max_connections, cfg.max_connections_per_client);
+    cfg.limits.idle_timeout = Duration::from_secs(120);
+    cfg.limits.read_timeout = Duration::from_secs(120);
+    let (cap, per_client) = (cfg.limits.max_connections, cfg.limits.max_connections_per_client);
     let e = start(cfg).await;
     let mut flood = idle_connections(e.addr, 200).await;
     tokio::time::sleep(Duration::from_millis(200)).await;
@@ -336,8 +336,8 @@ async fn two_hundred_idle_connections_do_not_lock_the_operator_out() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_idle_keep_alive_connection_is_closed_after_the_idle_timeout_and_a_busy_one_is_not_cut() {
     let mut cfg = insecure();
-    cfg.idle_timeout = Duration::from_millis(300);
-    cfg.max_connections = 2;
+    cfg.limits.idle_timeout = Duration::from_millis(300);
+    cfg.limits.max_connections = 2;
     let e = start(cfg).await;
     // Idle from the start: closed after the timeout, not before.
     let mut idle = idle_connections(e.addr, 1).await;

@@ -219,7 +219,7 @@ impl PanelService {
             "frame": frame.as_ref().map(|f| f.seq),
             "render_ms": frame.as_ref().map(|f| (f.render_ms * 10.0).round() / 10.0),
             "encode_ms": frame.as_ref().map(|f| (f.encode_ms * 10.0).round() / 10.0),
-            "age_s": frame.as_ref().map(|f| ((now - f.state_utime) as f64 * 1e-5).round() / 10.0),
+            "age_s": frame.as_ref().map(|f| ((now - f.rendered_utime) as f64 * 1e-5).round() / 10.0),
             "frames": self.live.frames.load(Ordering::Relaxed),
             "busy_s": self.live.busy_us.load(Ordering::Relaxed) as f64 * 1e-6,
             "dropped": self.live.dropped.load(Ordering::Relaxed),

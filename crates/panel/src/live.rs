@@ -79,8 +79,8 @@ pub struct Frame {
     pub seq: u64,
     /// The PNG.
     pub png: Bytes,
-    /// The synced state's time, µs since the Unix epoch (of the state pictured).
-    pub state_utime: i64,
+    /// When it was rendered, µs since the Unix epoch.
+    pub rendered_utime: i64,
     /// Rendering, ms.
     pub render_ms: f64,
     /// PNG encoding, ms.
@@ -291,7 +291,7 @@ pub(crate) fn run(
         match png {
             Ok(png) => {
                 let seq = live.frames.fetch_add(1, Ordering::Relaxed) + 1;
-                let frame = Frame { seq, png: Bytes::from(png), state_utime: now, render_ms, encode_ms };
+                let frame = Frame { seq, png: Bytes::from(png), rendered_utime: now, render_ms, encode_ms };
                 // A full channel (the feed thread has not taken the last one) drops it.
                 let _ = out.try_send(Out::Frame(frame));
             }

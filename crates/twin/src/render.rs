@@ -163,8 +163,9 @@ impl CellRenderer {
         Self::with_size(scene, camera, WIDTH, HEIGHT, Finish::Full)
     }
 
-    /// A renderer of `width` × `height` pictures (at most the scene's offscreen buffer):
-    /// the operator panel's live view is smaller, as a software rasteriser pays per pixel.
+    /// A renderer of `width` × `height` pictures (at most the scene's offscreen buffer)
+    /// lit as `finish` says: the operator panel's live view is smaller and without
+    /// shadows.
     pub fn with_size(
         scene: &Scene,
         camera: Option<&str>,
