@@ -8,7 +8,9 @@
 //! parked (the rollout runs until the goal is reached or the horizon ends). Every row
 //! prints the median and the largest wall time of its runs and the control periods the
 //! answer simulated (`hrc_twin::predictor::Work`); criterion then measures the four
-//! headline workloads.
+//! headline workloads. "The floor" times the two halves of the nominal verdict's work
+//! each alone (MuJoCo's steps, the controller's ticks): what simulating every period of a
+//! rollout costs before anything is shared or skipped.
 //!
 //! Run: `cargo bench -p hrc-benchmarks --bench prediction`.
 
@@ -58,6 +60,70 @@ fn verdict_only(spec: &PredictionSpec) -> PredictionSpec {
     PredictionSpec { allow_relaxation: false, ..spec.clone() }
 }
 
+/// The two halves of the nominal verdict's work, each alone, on 1 thread: MuJoCo stepping
+/// the cell as many times as the rollout does (from rest, collisions every step, so an
+/// upper estimate of the rollout's physics, which detects them once per period), and the
+/// live controller's ticks along the rollout's own path (assembly and QP, no physics).
+/// Their sum is what a rollout of every period costs before anything is shared or
+/// skipped.
+fn floor(scene: &Scene, blocked: &Scenario, runs: usize) {
+    use hrc_cbf::{Relaxation, TaskSpec};
+    use hrc_config::{cbf_controller, fill_obstacles, solver_for};
+    use nalgebra::{Point3, Vector6};
+
+    let p = predictor(scene, CellConfig::default_cell().expect("cfg"), 1, SolverChoice::ActiveSet);
+    let (snap, spec) = blocked.to_request(&p, HOME_Q_RAD).expect("request");
+    let traced = p.trace(&snap, &verdict_only(&spec)).expect("trace");
+    let periods = traced.points.len();
+    let steps = p.predict(&snap, &verdict_only(&spec)).expect("prediction").work.nominal.physics_steps;
+    let mjcf = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/mjcf/scene.xml");
+    let model = hrc_twin::Model::from_xml_file(&mjcf).expect("scene");
+    let median = |f: &mut dyn FnMut()| {
+        let mut times: Vec<f64> = (0..runs)
+            .map(|_| {
+                let t = Instant::now();
+                f();
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect();
+        times.sort_by(f64::total_cmp);
+        times[runs / 2]
+    };
+    let physics_ms = median(&mut || {
+        std::hint::black_box(model.simulate_from_rest(steps));
+    });
+    let cfg = p.config().clone();
+    let mut ctl = cbf_controller(&cfg, p.robot_model().clone()).expect("controller");
+    let mut solver = solver_for(SolverChoice::ActiveSet, &ctl);
+    let mut obstacles = Vec::new();
+    let task = TaskSpec { goal_world_m: Some(Point3::from(spec.goal_m)), speed_scale: spec.speed_scale };
+    let bodies: Vec<_> =
+        cfg.tracked_bodies().map(|n| snap.bodies.iter().find(|b| b.name == n).expect("tracked body").clone()).collect();
+    let controller_ms = median(&mut || {
+        ctl.set_previous_command(&Vector6::from_row_slice(&snap.qd_radps));
+        solver.reset();
+        for point in &traced.points {
+            fill_obstacles(&cfg, &spec.clearance_m, |i| bodies[i].pose_at(point.t_s), &mut obstacles);
+            let q = Vector6::from_row_slice(&point.q_rad);
+            std::hint::black_box(ctl.step(&q, &task, &obstacles, Relaxation::Off, solver.as_mut()));
+        }
+    });
+    println!("\nthe floor: the nominal verdict's {periods} periods, each half alone, 1 thread (median of {runs}, ms)");
+    println!(
+        "{:<60} {:>9.1} {:>7.2} us/step",
+        format!("MuJoCo alone: {steps} steps from rest"),
+        physics_ms,
+        physics_ms * 1e3 / steps as f64
+    );
+    println!(
+        "{:<60} {:>9.1} {:>7.2} us/tick",
+        format!("the live controller alone: {periods} ticks on the rollout's path"),
+        controller_ms,
+        controller_ms * 1e3 / periods as f64
+    );
+    println!("{:<60} {:>9.1}", "sum", physics_ms + controller_ms);
+}
+
 fn main() {
     let scene = Scene::Shipped;
     let blocked = load("paper_turtlebot_blocks_place.toml");
@@ -76,6 +142,8 @@ fn main() {
         row("answer: verdict + verified alternatives", threads, &measure(&p, &snap_b, &spec_b, runs));
         row("answer, free path (search allowed)", threads, &measure(&p, &snap_f, &spec_f, runs));
     }
+
+    floor(&scene, &blocked, runs);
 
     header("growth with the horizon");
     for threads in [1, 2] {

@@ -26,7 +26,7 @@
 //! `solvers_agree.rs`'s seeds 1–80 (all infeasible; the solver reported
 //! `NumericalFailure`, a lost control period, instead of `Infeasible`).
 
-use crate::qp::{Qp, QpSolver, QpStatus, dot};
+use crate::qp::{Qp, QpSolver, QpStatus, RELATIVE_FEASIBILITY, dot};
 
 /// An NNLS residual `‖Ẽ u − e‖` below this is the certificate that the rows are
 /// inconsistent. For consistent rows the optimal residual is `1 / √(1 + ‖y‖²)`, `y` the
@@ -177,12 +177,13 @@ impl ActiveSetSolver {
     /// of `solvers_agree.rs`'s seeds 1–80 is more than 1.5e-10 from the reference's,
     /// which refines twice (a second step would cost about 0.2 µs). Kept if the
     /// multipliers are non-negative and the point is at least as feasible as the NNLS
-    /// answer, or feasible to 1e-9 (relative).
-    fn polish(&mut self, qp: &Qp, p: usize, x: &mut [f64]) {
+    /// answer, or feasible to 1e-9 (relative). Returns the largest violation of the point
+    /// left in `x` when it had to compute it, so that the caller's final check need not.
+    fn polish(&mut self, qp: &Qp, p: usize, x: &mut [f64], scale: f64) -> Option<f64> {
         let n = p - 1;
         let k = self.list.len();
         if k == 0 || k > n {
-            return;
+            return None;
         }
         let s = n + k;
         let kkt = &mut self.kkt;
@@ -207,7 +208,7 @@ impl ActiveSetSolver {
             let (piv, big) =
                 (col..s).map(|r| (r, kkt[r * w + col].abs())).fold((col, 0.0), |a, b| if b.1 > a.1 { b } else { a });
             if big.is_nan() || big < 1e-14 {
-                return;
+                return None;
             }
             self.perm[col] = piv;
             if piv != col {
@@ -264,12 +265,15 @@ impl ActiveSetSolver {
         }
         let lam_max = self.sol[n..s].iter().fold(0.0f64, |a, l| a.max(l.abs()));
         if self.sol[..s].iter().any(|v| !v.is_finite()) || self.sol[n..s].iter().any(|l| *l < -1e-9 * (1.0 + lam_max)) {
-            return;
+            return None;
         }
         let before = qp.max_violation(x);
-        let scale = 1.0 + qp.b[..qp.m()].iter().fold(0.0f64, |s, v| s.max(v.abs()));
-        if qp.max_violation(&self.sol[..n]) <= before.max(1e-9 * scale) {
+        let polished = qp.max_violation(&self.sol[..n]);
+        if polished <= before.max(1e-9 * scale) {
             x[..n].copy_from_slice(&self.sol[..n]);
+            Some(polished)
+        } else {
+            Some(before)
         }
     }
 }
@@ -295,13 +299,12 @@ impl QpSolver for ActiveSetSolver {
             self.xp[j] = 1.0 / qp.g[j].sqrt();
             self.sol[j] = qp.a[j] / qp.g[j];
         }
-        for i in 0..m {
-            let row = qp.row(i);
-            let col = &mut self.e[i * p..(i + 1) * p];
+        let (xp, shift) = (&self.xp[..n], &self.sol[..n]);
+        for (i, col) in self.e.chunks_exact_mut(p).take(m).enumerate() {
             let mut f = qp.b[i];
-            for j in 0..n {
-                col[j] = row[j] * self.xp[j];
-                f += row[j] * self.sol[j];
+            for (((e, c), s), x) in col.iter_mut().zip(qp.row(i)).zip(shift).zip(xp) {
+                *e = c * x;
+                f += c * s;
             }
             col[n] = f;
         }
@@ -435,9 +438,12 @@ impl QpSolver for ActiveSetSolver {
         }
         // The division by r_{n+1} loses digits when ‖y‖ is large (large task slacks);
         // polish: solve the equality-constrained problem on the active set found.
-        self.polish(qp, p, x);
+        // The bounds' scale is that of both polish's acceptance and the final check
+        // (`Qp::feasibility_tolerance`), and polish measures the violation the check needs.
+        let scale = qp.bound_scale();
+        let violation = self.polish(qp, p, x, scale).unwrap_or_else(|| qp.max_violation(x));
         // Guard against an inaccurate answer near infeasibility.
-        if qp.max_violation(x) > qp.feasibility_tolerance() {
+        if violation > RELATIVE_FEASIBILITY * scale {
             return QpStatus::Infeasible;
         }
         QpStatus::Solved

@@ -20,6 +20,9 @@ pub enum QpStatus {
     NumericalFailure,
 }
 
+/// The largest row violation a solution may have, relative to [`Qp::bound_scale`].
+pub const RELATIVE_FEASIBILITY: f64 = 1e-7;
+
 /// A dense QP with preallocated storage.
 #[derive(Debug, Clone)]
 pub struct Qp {
@@ -149,19 +152,35 @@ impl Qp {
         (0..self.m).map(|i| self.b[i] - dot(self.row(i), &x[..self.n])).fold(0.0, f64::max)
     }
 
+    /// The scale feasibility is judged at: `1 + max_i |b_i|`.
+    pub fn bound_scale(&self) -> f64 {
+        1.0 + self.b[..self.m].iter().fold(0.0f64, |s, v| s.max(v.abs()))
+    }
+
     /// The largest violation a point may have and still count as feasible:
-    /// `1e-7 (1 + max_i |b_i|)`. Both solvers refuse to call a point `Solved` beyond it.
+    /// [`RELATIVE_FEASIBILITY`] × [`Qp::bound_scale`]. Both solvers refuse to call a
+    /// point `Solved` beyond it.
     pub fn feasibility_tolerance(&self) -> f64 {
-        1e-7 * (1.0 + self.b[..self.m].iter().fold(0.0f64, |s, v| s.max(v.abs())))
+        RELATIVE_FEASIBILITY * self.bound_scale()
     }
 
     /// Whether every coefficient is finite and the Hessian positive.
     pub fn is_well_formed(&self) -> bool {
-        self.g[..self.n].iter().all(|v| v.is_finite() && *v > 0.0)
-            && self.a[..self.n].iter().all(|v| v.is_finite())
-            && self.c[..self.n * self.m].iter().all(|v| v.is_finite())
-            && self.b[..self.m].iter().all(|v| v.is_finite())
+        self.g[..self.n].iter().all(|v| *v > 0.0)
+            && all_finite(&self.g[..self.n])
+            && all_finite(&self.a[..self.n])
+            && all_finite(&self.c[..self.n * self.m])
+            && all_finite(&self.b[..self.m])
     }
+}
+
+/// Whether no value is infinite or NaN. It counts the values whose exponent bits are all
+/// set instead of stopping at the first: a loop without an early exit is vectorised, and
+/// every controller tick checks a few hundred coefficients twice (once when the QP is
+/// assembled, once by the solver).
+fn all_finite(v: &[f64]) -> bool {
+    const EXPONENT: u64 = 0x7ff0_0000_0000_0000;
+    v.iter().map(|x| u64::from(x.to_bits() & EXPONENT == EXPONENT)).sum::<u64>() == 0
 }
 
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -177,4 +196,39 @@ pub trait QpSolver {
     /// Forgets anything carried from one solve to the next (warm starts), so that a new
     /// sequence of problems is solved as from a fresh solver.
     fn reset(&mut self) {}
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_qp_is_well_formed_only_when_every_coefficient_is_finite_and_the_hessian_positive() {
+        let mut qp = Qp::with_capacity(3, 4);
+        qp.reset(3).expect("fits");
+        qp.push_row(&[1.0, -2.0, f64::MAX], -f64::MAX).expect("fits");
+        qp.push_bounds(1, -1.0, 1.0).expect("fits");
+        assert!(qp.is_well_formed(), "the largest finite values are finite");
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -f64::NAN] {
+            for k in 0..4 {
+                let mut q = qp.clone();
+                let (n, m) = (q.n(), q.m());
+                match k {
+                    0 => q.g[2] = bad,
+                    1 => q.a[0] = bad,
+                    2 => q.c[n * 2 + 1] = bad,
+                    _ => q.b[m - 1] = bad,
+                }
+                assert!(!q.is_well_formed(), "{bad} in array {k}");
+            }
+        }
+        let mut q = qp.clone();
+        q.g[1] = 0.0;
+        assert!(!q.is_well_formed(), "a Hessian entry of zero");
+        // Storage beyond the problem's size is not looked at.
+        let mut q = qp.clone();
+        q.truncate_rows(1);
+        q.b[2] = f64::NAN;
+        assert!(q.is_well_formed());
+    }
 }
