@@ -9,6 +9,7 @@
 //! plant did, and the errors of the predicted completion time and minimum clearance.
 
 use std::sync::{Arc, Mutex, PoisonError};
+use std::time::{Duration, Instant};
 
 use hrc_bus::Lcm;
 use hrc_config::{CellConfig, Clock, HOME_Q_RAD, Seeded, SolverChoice, ur10e_model};
@@ -153,7 +154,31 @@ struct Execution {
     reached_s: Option<f64>,
     clearance_m: f64,
     contact: bool,
+    /// States the plant has published and stepped past (the `seq` of the newest).
+    states: i64,
+    /// The newest state a status was taken for.
+    answered: i64,
 }
+
+impl Execution {
+    /// Takes one control status: the clearance the controller saw until the goal was
+    /// reached, and when it was.
+    fn take(&mut self, s: &hrc::ControlStatus, stop: &Shutdown) {
+        self.answered = self.answered.max(s.state_seq);
+        if s.qp_status == hrc::ControlStatus::QP_SOLVED && self.reached_s.is_none() {
+            self.clearance_m = self.clearance_m.min(s.min_clearance_m);
+        }
+        if s.task_reached && self.reached_s.is_none() {
+            self.reached_s = Some((s.utime - T0) as f64 * 1e-6);
+            stop.set();
+        }
+    }
+}
+
+/// How long a plant step waits for the status of the state it has just stepped past.
+/// The controller publishes it right after the command the plant waited for, so it is
+/// microseconds away unless the controller did not answer at all.
+const STATUS_WAIT: Duration = Duration::from_millis(200);
 
 /// The controller executes `goal` on `plant` for `horizon_s` of simulated time, in
 /// lockstep over the bus: when it was reached, the smallest clearance the controller saw
@@ -178,15 +203,19 @@ fn execute(
     sim.hook = Some(Box::new(move |p: &mut Plant| {
         let mut e = hook_seen.lock().unwrap_or_else(PoisonError::into_inner);
         e.contact |= !p.arm_contacts().is_empty();
-        // Every status up to this step: the controller answered the step's state before
-        // the plant stepped.
-        while let Some(Ok(s)) = statuses.try_recv() {
-            if s.msg.qp_status == hrc::ControlStatus::QP_SOLVED && e.reached_s.is_none() {
-                e.clearance_m = e.clearance_m.min(s.msg.min_clearance_m);
-            }
-            if s.msg.task_reached && e.reached_s.is_none() {
-                e.reached_s = Some((s.msg.utime - T0) as f64 * 1e-6);
-                stop.set();
+        // Every status up to the state this step answered (one state per step). The
+        // plant stepped once the command for it came, and its status follows the command:
+        // taking only what had arrived by now made the run's last status count or not by
+        // thread timing, and with it a clearance that was still shrinking at the end.
+        e.states += 1;
+        let deadline = Instant::now() + STATUS_WAIT;
+        loop {
+            let waiting = e.answered < e.states;
+            let left = if waiting { deadline.saturating_duration_since(Instant::now()) } else { Duration::ZERO };
+            match statuses.recv_timeout(left) {
+                Ok(Some(Ok(s))) => e.take(&s.msg, &stop),
+                Ok(Some(Err(_))) => {}
+                Ok(None) | Err(_) => break,
             }
         }
     }));

@@ -1,5 +1,6 @@
 //! The fidelity study (`hrc fidelity`) through the harness: the twin's verdicts against
-//! the controller executing on a mismatched plant, reproducible by seed.
+//! the controller executing on a mismatched plant, reproducible by seed whatever the
+//! threads' timing.
 
 use hrc_cell::fidelity::{FidelitySettings, run_fidelity, summarize};
 use hrc_config::CellConfig;
@@ -34,6 +35,22 @@ fn the_twin_agrees_with_the_mismatched_plant_and_a_seed_reproduces_the_study() {
     }
     // Some of each kind, or the study says nothing.
     assert!(results.iter().any(|r| r.predicted) && results.iter().any(|r| !r.predicted), "{results:#?}");
-    let again = run_fidelity(&cfg, &scene, &FidelitySettings { scenes: 3, ..settings }, |_, _| {}).expect("again");
-    assert_eq!(&again[..], &results[..3], "the same seed gives the same scenes and the same runs");
+    // Again, with the threads' timing disturbed by a thread that keeps a core busy: the
+    // controller and the plant run as two nodes over the bus, and what the study counts
+    // must not depend on which of them the scheduler runs first (a status that arrived
+    // after the plant's last step once decided a clearance that was still shrinking).
+    let busy = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+    let spinner = {
+        let busy = busy.clone();
+        std::thread::spawn(move || {
+            let mut x = 0u64;
+            while busy.load(std::sync::atomic::Ordering::Relaxed) {
+                x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+            }
+        })
+    };
+    let again = run_fidelity(&cfg, &scene, &settings, |_, _| {}).expect("again");
+    busy.store(false, std::sync::atomic::Ordering::Relaxed);
+    spinner.join().expect("spinner");
+    assert_eq!(again, results, "the same seed gives the same scenes and the same runs, bit for bit");
 }
