@@ -5,7 +5,6 @@
 use std::time::Duration;
 
 use anyhow::bail;
-use hrc_comms::intents::parse_text;
 use hrc_comms::sinks::is_robot_initiated;
 use hrc_comms::{Ask, BusGateway};
 use hrc_msgs::hrc;
@@ -31,17 +30,6 @@ pub struct ShellArgs {
     /// "none" keeps history in memory only).
     #[arg(long, value_name = "FILE")]
     history: Option<String>,
-}
-
-fn ask_for(text: &str) -> Ask {
-    let (intent, slots) = parse_text(text);
-    Ask {
-        channel: "shell".into(),
-        session_id: String::new(),
-        intent,
-        slots: slots.into_iter().map(|s| (s.name, s.value, s.resolved_id)).collect(),
-        text: text.to_owned(),
-    }
 }
 
 fn timeout(s: f64) -> anyhow::Result<Duration> {
@@ -70,7 +58,7 @@ pub fn say(global: &Global, args: &SayArgs) -> anyhow::Result<()> {
     let wait = timeout(args.timeout)?;
     let (gateway, url) = gateway(global)?;
     let text = args.words.join(" ");
-    match gateway.ask_blocking(&ask_for(&text), wait)? {
+    match gateway.ask_blocking(&Ask::from_text("shell", &text), wait)? {
         Some(u) => {
             print_reply(&u);
             Ok(())
@@ -145,7 +133,7 @@ pub fn shell(global: &Global, args: &ShellArgs) -> anyhow::Result<()> {
                     break;
                 }
                 let _ = editor.add_history_entry(line);
-                match gateway.ask_blocking(&ask_for(line), wait)? {
+                match gateway.ask_blocking(&Ask::from_text("shell", line), wait)? {
                     Some(u) => print_reply(&u),
                     None => {
                         println!("(no reply within {:.1} s: is the decision node running on this bus?)", args.timeout)

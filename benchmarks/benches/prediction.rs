@@ -23,18 +23,22 @@ use hrc_twin::Scene;
 use hrc_twin::predictor::{MAX_ALTERNATIVES, MAX_HORIZON_S, Prediction, PredictionSpec, Predictor, Snapshot};
 use hrc_twin::scenario::Scenario;
 
-/// Median and largest wall time (ms) of `runs` answers, and the last answer.
-fn measure(predictor: &Predictor, snap: &Snapshot, spec: &PredictionSpec, runs: usize) -> (f64, f64, Prediction) {
+/// Median and largest wall time (ms) of `runs` calls of `f`, and what the last one gave.
+fn timed<T>(runs: usize, mut f: impl FnMut() -> T) -> (f64, f64, T) {
     let mut times = Vec::with_capacity(runs);
     let mut last = None;
     for _ in 0..runs {
         let t = Instant::now();
-        let p = predictor.predict(snap, spec).expect("prediction");
+        last = Some(f());
         times.push(t.elapsed().as_secs_f64() * 1e3);
-        last = Some(p);
     }
     times.sort_by(f64::total_cmp);
     (times[runs / 2], times[runs - 1], last.expect("at least one run"))
+}
+
+/// Median and largest wall time (ms) of `runs` answers, and the last answer.
+fn measure(predictor: &Predictor, snap: &Snapshot, spec: &PredictionSpec, runs: usize) -> (f64, f64, Prediction) {
+    timed(runs, || predictor.predict(snap, spec).expect("prediction"))
 }
 
 fn row(label: &str, threads: usize, (median, max, p): &(f64, f64, Prediction)) {
@@ -78,20 +82,7 @@ fn floor(scene: &Scene, blocked: &Scenario, runs: usize) {
     let steps = p.predict(&snap, &verdict_only(&spec)).expect("prediction").work.nominal.physics_steps;
     let mjcf = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/mjcf/scene.xml");
     let model = hrc_twin::Model::from_xml_file(&mjcf).expect("scene");
-    let median = |f: &mut dyn FnMut()| {
-        let mut times: Vec<f64> = (0..runs)
-            .map(|_| {
-                let t = Instant::now();
-                f();
-                t.elapsed().as_secs_f64() * 1e3
-            })
-            .collect();
-        times.sort_by(f64::total_cmp);
-        times[runs / 2]
-    };
-    let physics_ms = median(&mut || {
-        std::hint::black_box(model.simulate_from_rest(steps));
-    });
+    let (physics_ms, _, _) = timed(runs, || std::hint::black_box(model.simulate_from_rest(steps)));
     let cfg = p.config().clone();
     let mut ctl = cbf_controller(&cfg, p.robot_model().clone()).expect("controller");
     let mut solver = solver_for(SolverChoice::ActiveSet, &ctl);
@@ -99,7 +90,7 @@ fn floor(scene: &Scene, blocked: &Scenario, runs: usize) {
     let task = TaskSpec { goal_world_m: Some(Point3::from(spec.goal_m)), speed_scale: spec.speed_scale };
     let bodies: Vec<_> =
         cfg.tracked_bodies().map(|n| snap.bodies.iter().find(|b| b.name == n).expect("tracked body").clone()).collect();
-    let controller_ms = median(&mut || {
+    let (controller_ms, _, _) = timed(runs, || {
         ctl.set_previous_command(&Vector6::from_row_slice(&snap.qd_radps));
         solver.reset();
         for point in &traced.points {

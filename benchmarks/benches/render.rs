@@ -35,7 +35,7 @@ fn main() {
     let path: Vec<[f64; 3]> =
         (0..2000).map(|k| [-0.3 - 0.0003 * f64::from(k), -0.4 + 0.0004 * f64::from(k), 0.15]).collect();
     let drawn = Overlay {
-        paths: vec![(path, [1.0, 0.0, 0.0, 1.0])],
+        paths: vec![(path.clone(), [1.0, 0.0, 0.0, 1.0])],
         markers: vec![([-0.9, 0.4, 0.15], [0.0, 1.0, 0.0, 1.0])],
         shells: vec![Shell {
             shape: hrc_cbf::geometry::Shape::Sphere { center: [-0.6, -0.1, 0.096].into(), radius_m: 0.1 },
@@ -78,12 +78,12 @@ fn main() {
     let (median, p90) = summary(ms);
     println!("{:<24} {median:>8.1} {p90:>8.1}   ({bytes} bytes)", "PNG encoding");
     drop(r);
-    panel_frame(&bodies);
+    panel_frame(&bodies, &path);
 }
 
 /// The panel's live frame as `hrc_panel`'s live view makes it: [`hrc_twin::render::live`]
 /// at 640×360 with a proposal's path, the goal and every zone, then the PNG.
-fn panel_frame(bodies: &[BodyState]) {
+fn panel_frame(bodies: &[BodyState], path: &[[f64; 3]]) {
     let mut small = match CellRenderer::with_size(&Scene::Shipped, None, 640, 360, hrc_twin::render::Finish::Draft) {
         Ok(r) => r,
         Err(e) => {
@@ -103,7 +103,7 @@ fn panel_frame(bodies: &[BodyState]) {
     let shown = hrc_twin::render::LiveOverlay {
         goal_m: Some([-0.9, 0.4, 0.15]),
         clearance_m: cfg.obstacles.iter().map(|o| o.clearance_m).collect(),
-        path: (0..2000).map(|k| [-0.3 - 0.0003 * f64::from(k), -0.4 + 0.0004 * f64::from(k), 0.15]).collect(),
+        path: path.to_vec(),
     };
     let (mut render_ms, mut encode_ms) = (Vec::with_capacity(30), Vec::with_capacity(30));
     let mut bytes = 0;

@@ -223,9 +223,11 @@ async fn a_silent_server_times_out() {
 
 #[tokio::test]
 async fn refused_connection_is_a_connect_error() {
-    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    let addr = listener.local_addr().unwrap();
-    drop(listener);
+    // Bound and not listening for the whole test: a port freed at once can be taken by
+    // another test's server before the connection is tried.
+    let reserved = tokio::net::TcpSocket::new_v4().unwrap();
+    reserved.bind("127.0.0.1:0".parse().unwrap()).unwrap();
+    let addr = reserved.local_addr().unwrap();
     let fetcher = HttpsFetcher::new(std::slice::from_ref(&pki().root)).unwrap().with_connect_override(addr);
     let result = fetcher.fetch(&url("valid.pem")).await;
     assert!(

@@ -154,17 +154,12 @@ struct Execution {
     reached_s: Option<f64>,
     clearance_m: f64,
     contact: bool,
-    /// States the plant has published and stepped past (the `seq` of the newest).
-    states: i64,
-    /// The newest state a status was taken for.
-    answered: i64,
 }
 
 impl Execution {
     /// Takes one control status: the clearance the controller saw until the goal was
     /// reached, and when it was.
     fn take(&mut self, s: &hrc::ControlStatus, stop: &Shutdown) {
-        self.answered = self.answered.max(s.state_seq);
         if s.qp_status == hrc::ControlStatus::QP_SOLVED && self.reached_s.is_none() {
             self.clearance_m = self.clearance_m.min(s.min_clearance_m);
         }
@@ -200,6 +195,8 @@ fn execute(
     let seen = Arc::new(Mutex::new(Execution { clearance_m: f64::INFINITY, ..Execution::default() }));
     let mut sim = Sim::new(plant, crate::nodes::sim_config(Pace::Simulated { t0_utime: T0 }, Some(horizon_s)));
     let (hook_seen, stop) = (seen.clone(), shutdown.clone());
+    // The `seq` of the state the plant has just stepped past (one state per step).
+    let mut stepped = 0i64;
     sim.hook = Some(Box::new(move |p: &mut Plant| {
         let mut e = hook_seen.lock().unwrap_or_else(PoisonError::into_inner);
         e.contact |= !p.arm_contacts().is_empty();
@@ -207,13 +204,16 @@ fn execute(
         // plant stepped once the command for it came, and its status follows the command:
         // taking only what had arrived by now made the run's last status count or not by
         // thread timing, and with it a clearance that was still shrinking at the end.
-        e.states += 1;
+        stepped += 1;
         let deadline = Instant::now() + STATUS_WAIT;
         loop {
-            let waiting = e.answered < e.states;
-            let left = if waiting { deadline.saturating_duration_since(Instant::now()) } else { Duration::ZERO };
-            match statuses.recv_timeout(left) {
-                Ok(Some(Ok(s))) => e.take(&s.msg, &stop),
+            match statuses.recv_timeout(deadline.saturating_duration_since(Instant::now())) {
+                Ok(Some(Ok(s))) => {
+                    e.take(&s.msg, &stop);
+                    if s.msg.state_seq >= stepped {
+                        break;
+                    }
+                }
                 Ok(Some(Err(_))) => {}
                 Ok(None) | Err(_) => break,
             }

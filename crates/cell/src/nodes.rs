@@ -262,11 +262,7 @@ impl Node for Voice {
             let _enter = rt.enter();
             let listener = tokio::net::TcpListener::from_std(listener)?;
             let shutdown = ctx.shutdown.clone();
-            let stop = async move {
-                while !shutdown.is_set() {
-                    tokio::time::sleep(Duration::from_millis(20)).await;
-                }
-            };
+            let stop = hrc_comms::server::until(move || shutdown.is_set());
             rt.spawn(hrc_comms::serve(listener, endpoint, gateway.clone(), stats.clone(), stop))
         };
         let panel = panel.map(|p| hrc_panel::start(ctx, &rt, gateway.clone(), p)).transpose()?;

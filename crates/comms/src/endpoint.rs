@@ -6,14 +6,13 @@
 //! "Alexa, stop" is an ordinary request that no idle client may lock out.
 
 use std::future::Future;
-use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant, SystemTime};
 
 use hrc_alexa_verify::Verifier;
 use http::{Method, Request, Response, StatusCode};
-use http_body_util::{BodyExt, Full, Limited};
+use http_body_util::Full;
 use hyper::body::{Bytes, Incoming};
 use serde_json::Value;
 use tokio::net::TcpListener;
@@ -21,7 +20,7 @@ use tokio::net::TcpListener;
 use crate::alexa::{self, AlexaRequest, RequestKind};
 use crate::gateway::{Ask, BusGateway};
 use crate::intents;
-use crate::server::{Body, Limits, Service};
+use crate::server::{Body, BodyError, Limits, Service, read_body};
 
 /// How the endpoint behaves.
 pub struct EndpointConfig {
@@ -194,23 +193,17 @@ async fn handle(shared: Arc<Shared>, req: Request<Incoming>) -> Response<Body> {
         return r;
     }
     let (parts, body) = req.into_parts();
-    let body = match tokio::time::timeout(s.cfg.limits.read_timeout, Limited::new(body, s.cfg.max_body_bytes).collect())
-        .await
-    {
-        Err(_) => {
+    let body = match read_body(body, s.cfg.max_body_bytes, s.cfg.limits.read_timeout).await {
+        Ok(b) => b,
+        Err(e) => {
             s.stats.bad_requests.fetch_add(1, Ordering::Relaxed);
-            return refuse(StatusCode::REQUEST_TIMEOUT, "the body was not received in time");
-        }
-        Ok(Err(e)) => {
-            s.stats.bad_requests.fetch_add(1, Ordering::Relaxed);
-            let too_big = e.downcast_ref::<http_body_util::LengthLimitError>().is_some();
-            return if too_big {
-                refuse(StatusCode::PAYLOAD_TOO_LARGE, "the body is too large")
-            } else {
-                refuse(StatusCode::BAD_REQUEST, "the body could not be read")
+            let why = match e {
+                BodyError::TimedOut => "the body was not received in time",
+                BodyError::TooLarge => "the body is too large",
+                BodyError::Unreadable => "the body could not be read",
             };
+            return refuse(e.status(), why);
         }
-        Ok(Ok(b)) => b.to_bytes(),
     };
     let envelope = match &s.cfg.verifier {
         Some(v) => match v.verify(&parts.headers, &body, SystemTime::now()).await {
@@ -262,14 +255,9 @@ async fn answer(s: &Shared, request: AlexaRequest, reply_within: Duration) -> Va
         RequestKind::Launch => (intents::names::LAUNCH.to_owned(), Vec::new(), true),
         RequestKind::Intent { name, slots } => (name, slots, false),
     };
-    let mut slots: Vec<(String, String, String)> =
-        slots.into_iter().map(|sl| (sl.name, sl.value, sl.resolved_id)).collect();
-    if let Some(id) = request.proposal_id
-        && (intent == intents::names::YES || intent == intents::names::NO)
-    {
-        slots.push((intents::names::SLOT_PROPOSAL.into(), id.to_string(), String::new()));
-    }
-    let ask = Ask { channel: "alexa".into(), session_id: request.session_id, intent, slots, text: String::new() };
+    let slots = slots.into_iter().map(|sl| (sl.name, sl.value, sl.resolved_id)).collect();
+    let ask = Ask { channel: "alexa".into(), session_id: request.session_id, intent, slots, text: String::new() }
+        .answering(request.proposal_id);
     match s.gateway.ask(&ask, reply_within).await {
         Ok(Some(u)) if u.expects_answer && u.proposal_id != 0 => {
             alexa::speak_proposal(&u.text, PROPOSAL_REPROMPT, u.proposal_id)
@@ -290,11 +278,7 @@ async fn answer(s: &Shared, request: AlexaRequest, reply_within: Duration) -> Va
 }
 
 impl Service for Shared {
-    fn call(
-        self: &Arc<Self>,
-        req: Request<Incoming>,
-        _peer: SocketAddr,
-    ) -> impl Future<Output = Response<Body>> + Send {
+    fn call(self: &Arc<Self>, req: Request<Incoming>) -> impl Future<Output = Response<Body>> + Send {
         handle(self.clone(), req)
     }
     fn refused_connection(&self) {

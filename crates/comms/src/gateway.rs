@@ -98,6 +98,33 @@ pub struct Ask {
     pub text: String,
 }
 
+impl Ask {
+    /// Typed words on `channel`, understood as the voice model understands them
+    /// ([`crate::intents::parse_text`]).
+    pub fn from_text(channel: &str, text: &str) -> Ask {
+        let (intent, slots) = crate::intents::parse_text(text);
+        Ask {
+            channel: channel.to_owned(),
+            session_id: String::new(),
+            intent,
+            slots: slots.into_iter().map(|s| (s.name, s.value, s.resolved_id)).collect(),
+            text: text.to_owned(),
+        }
+    }
+
+    /// The same, a yes or a no tied to the proposal it answers (`proposal_id`, when the
+    /// channel knows it); any other intent as it is.
+    pub fn answering(mut self, proposal_id: Option<i64>) -> Ask {
+        use crate::intents::names;
+        if let Some(id) = proposal_id
+            && (self.intent == names::YES || self.intent == names::NO)
+        {
+            self.slots.push((names::SLOT_PROPOSAL.into(), id.to_string(), String::new()));
+        }
+        self
+    }
+}
+
 impl BusGateway {
     /// A gateway on `lcm` whose requests `signer` stamps. Request ids start from the
     /// clock so that two gateways (a shell and the voice endpoint) do not collide.

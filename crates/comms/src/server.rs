@@ -31,8 +31,8 @@ pub type Body = Full<Bytes>;
 
 /// What a server answers, and what it counts.
 pub trait Service: Send + Sync + 'static {
-    /// The response to `req` from `peer`.
-    fn call(self: &Arc<Self>, req: Request<Incoming>, peer: SocketAddr) -> impl Future<Output = Response<Body>> + Send;
+    /// The response to `req`.
+    fn call(self: &Arc<Self>, req: Request<Incoming>) -> impl Future<Output = Response<Body>> + Send;
     /// A connection was refused: its client had every connection busy, or its TLS
     /// handshake failed.
     fn refused_connection(&self) {}
@@ -67,13 +67,55 @@ impl std::fmt::Debug for Limits {
     }
 }
 
+/// Completes once `stopped()` is true, looked at every 20 ms: the stop signal of a server
+/// started from a thread whose shutdown is a flag (a node's).
+pub async fn until(stopped: impl Fn() -> bool) {
+    while !stopped() {
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+/// Why a request's body was not read ([`read_body`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BodyError {
+    /// It is longer than allowed.
+    TooLarge,
+    /// The connection failed while it was read.
+    Unreadable,
+    /// It did not arrive within the deadline.
+    TimedOut,
+}
+
+impl BodyError {
+    /// The status that answers it: 413, 400 or 408.
+    pub fn status(self) -> http::StatusCode {
+        match self {
+            BodyError::TooLarge => http::StatusCode::PAYLOAD_TOO_LARGE,
+            BodyError::Unreadable => http::StatusCode::BAD_REQUEST,
+            BodyError::TimedOut => http::StatusCode::REQUEST_TIMEOUT,
+        }
+    }
+}
+
+/// A request's whole body: at most `max_bytes`, read within `timeout` (the headers have a
+/// deadline of their own, [`Limits::read_timeout`]; a body needs one too, or a client
+/// that sends it slowly holds a connection for ever).
+pub async fn read_body(body: Incoming, max_bytes: usize, timeout: Duration) -> Result<Bytes, BodyError> {
+    use http_body_util::{BodyExt, LengthLimitError, Limited};
+    match tokio::time::timeout(timeout, Limited::new(body, max_bytes).collect()).await {
+        Err(_) => Err(BodyError::TimedOut),
+        Ok(Err(e)) if e.downcast_ref::<LengthLimitError>().is_some() => Err(BodyError::TooLarge),
+        Ok(Err(_)) => Err(BodyError::Unreadable),
+        Ok(Ok(b)) => Ok(b.to_bytes()),
+    }
+}
+
 /// What a connection's task needs.
 struct Place<S> {
     service: Arc<S>,
     limits: Arc<Limits>,
     conn: Arc<Conn>,
     epoch: Instant,
-    peer: SocketAddr,
 }
 
 /// One open connection as the registry sees it.
@@ -161,7 +203,7 @@ where
     I: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send + 'static,
     S: Service,
 {
-    let Place { service, limits, conn, epoch, peer } = at;
+    let Place { service, limits, conn, epoch } = at;
     let (read_timeout, idle_timeout) = (limits.read_timeout, limits.idle_timeout);
     let svc_conn = conn.clone();
     let handler = service.clone();
@@ -169,7 +211,7 @@ where
         let (handler, conn) = (handler.clone(), svc_conn.clone());
         async move {
             let _in_flight = InFlight::new(&conn, epoch);
-            Ok::<_, Infallible>(handler.call(req, peer).await)
+            Ok::<_, Infallible>(handler.call(req).await)
         }
     });
     let http = hyper::server::conn::http1::Builder::new()
@@ -277,7 +319,7 @@ pub async fn serve<S: Service>(
             closing: AtomicBool::new(false),
         });
         registry.lock().insert(id, conn.clone());
-        let at = Place { service: service.clone(), limits: limits.clone(), conn, epoch, peer };
+        let at = Place { service: service.clone(), limits: limits.clone(), conn, epoch };
         let (closing, tls, limit, registry) = (closing_rx.clone(), tls.clone(), limit.clone(), registry.clone());
         tasks.spawn(async move {
             // The place of a closed idle connection, or of one that finishes; a

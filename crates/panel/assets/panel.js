@@ -132,10 +132,10 @@ function showState(s) {
     setText($('detail'), d.detail);
   }
   showProposal(s.proposal);
+  showNodes(s.nodes);
   if (s.changes !== lastChanges) {
     lastChanges = s.changes;
     showDialog(s.dialog);
-    showNodes(s.nodes);
   }
   const live = s.live;
   if (live.status !== 'running') {

@@ -76,6 +76,8 @@ pub struct Board {
     requests: VecDeque<hrc::PredictionRequest>,
     result: Option<(hrc::PredictionRequest, hrc::PredictionResult)>,
     proposal: Option<Proposal>,
+    /// Lines said so far: a page redraws the dialog only when it changes (what else it
+    /// shows, node ages included, changes every poll).
     changes: u64,
 }
 
@@ -108,11 +110,6 @@ impl Board {
     /// An empty board.
     pub fn new() -> Board {
         Board::default()
-    }
-
-    /// How many updates it has taken (a page polls for a change).
-    pub fn changes(&self) -> u64 {
-        self.changes
     }
 
     fn say(&mut self, line: Line) {
@@ -175,13 +172,11 @@ impl Board {
             }
         }
         self.decision = Some(d.clone());
-        self.changes += 1;
     }
 
     /// A node's status, heard at `now_utime`.
     pub fn on_node_status(&mut self, s: &hrc::NodeStatus, now_utime: i64) {
         self.nodes.on_status(s, now_utime);
-        self.changes += 1;
     }
 
     /// A prediction request (kept to pair with its result).
@@ -207,11 +202,6 @@ impl Board {
     /// The dialog, oldest first.
     pub fn dialog(&self) -> impl Iterator<Item = &Line> {
         self.dialog.iter()
-    }
-
-    /// The decision layer's newest state.
-    pub fn decision(&self) -> Option<&hrc::DecisionState> {
-        self.decision.as_ref()
     }
 
     /// What the page shows, at `now_utime`.

@@ -20,11 +20,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
-use hrc_comms::intents::{self, parse_text};
-use hrc_comms::server::{Body, Service};
+use hrc_comms::server::{Body, BodyError, Service, read_body};
 use hrc_comms::{Ask, BusGateway};
 use http::{HeaderMap, HeaderValue, Method, Request, Response, StatusCode, header};
-use http_body_util::{BodyExt, Full, Limited};
+use http_body_util::Full;
 use hyper::body::{Bytes, Incoming};
 use serde_json::{Value, json};
 
@@ -67,6 +66,8 @@ pub(crate) struct PanelService {
     pub(crate) hosts: Vec<String>,
     pub(crate) stats: Arc<PanelStats>,
     pub(crate) reply_timeout: Duration,
+    /// Deadline for an action's body (the server's header deadline).
+    pub(crate) read_timeout: Duration,
 }
 
 /// The `Host` values that name a panel listening on `addr`.
@@ -79,7 +80,6 @@ pub(crate) fn hosts_for(addr: SocketAddr) -> Vec<String> {
     if addr.ip().is_loopback() {
         hosts.extend([format!("localhost:{port}"), format!("127.0.0.1:{port}"), format!("[::1]:{port}")]);
     }
-    hosts.dedup();
     hosts
 }
 
@@ -143,8 +143,7 @@ impl PanelService {
     async fn handle(self: Arc<Self>, req: Request<Incoming>) -> Response<Body> {
         let s = &self;
         let path = req.uri().path().to_owned();
-        let method = req.method().clone();
-        let response = match (method.clone(), path.as_str()) {
+        let response = match (req.method().clone(), path.as_str()) {
             (Method::GET | Method::HEAD, "/" | "/index.html") => {
                 respond(StatusCode::OK, "text/html;charset=UTF-8", INDEX_HTML)
             }
@@ -235,15 +234,16 @@ impl PanelService {
         if !json_body {
             return error(StatusCode::UNSUPPORTED_MEDIA_TYPE, "an action is JSON");
         }
-        let body = match tokio::time::timeout(
-            Duration::from_secs(5),
-            Limited::new(req.into_body(), MAX_ACTION_BYTES).collect(),
-        )
-        .await
-        {
-            Ok(Ok(b)) => b.to_bytes(),
-            Ok(Err(_)) => return error(StatusCode::PAYLOAD_TOO_LARGE, "the action is too large"),
-            Err(_) => return error(StatusCode::REQUEST_TIMEOUT, "the action was not received in time"),
+        let body = match read_body(req.into_body(), MAX_ACTION_BYTES, self.read_timeout).await {
+            Ok(b) => b,
+            Err(e) => {
+                let why = match e {
+                    BodyError::TimedOut => "the action was not received in time",
+                    BodyError::TooLarge => "the action is too large",
+                    BodyError::Unreadable => "the action could not be read",
+                };
+                return error(e.status(), why);
+            }
         };
         let Ok(v) = serde_json::from_slice::<Value>(&body) else {
             return error(StatusCode::BAD_REQUEST, "the action is not JSON");
@@ -262,15 +262,7 @@ impl PanelService {
             },
             Some(_) => return error(StatusCode::BAD_REQUEST, "proposal_id is a string"),
         };
-        let (intent, slots) = parse_text(text);
-        let mut slots: Vec<(String, String, String)> =
-            slots.into_iter().map(|s| (s.name, s.value, s.resolved_id)).collect();
-        if let Some(id) = proposal
-            && (intent == intents::names::YES || intent == intents::names::NO)
-        {
-            slots.push((intents::names::SLOT_PROPOSAL.into(), id.to_string(), String::new()));
-        }
-        let ask = Ask { channel: "panel".into(), session_id: String::new(), intent, slots, text: text.to_owned() };
+        let ask = Ask::from_text("panel", text).answering(proposal);
         self.stats.actions.fetch_add(1, Ordering::Relaxed);
         match self.gateway.ask(&ask, self.reply_timeout).await {
             Ok(Some(u)) => json_response(
@@ -287,11 +279,7 @@ impl PanelService {
 }
 
 impl Service for PanelService {
-    fn call(
-        self: &Arc<Self>,
-        req: Request<Incoming>,
-        _peer: SocketAddr,
-    ) -> impl std::future::Future<Output = Response<Body>> + Send {
+    fn call(self: &Arc<Self>, req: Request<Incoming>) -> impl std::future::Future<Output = Response<Body>> + Send {
         self.clone().handle(req)
     }
     fn refused_connection(&self) {

@@ -247,17 +247,14 @@ pub fn start(
         hosts: http::hosts_for(addr),
         stats: stats.clone(),
         reply_timeout,
+        read_timeout: limits.read_timeout,
     });
     listener.set_nonblocking(true).map_err(PanelError::Socket)?;
     let server = {
         let _enter = rt.enter();
         let listener = tokio::net::TcpListener::from_std(listener).map_err(PanelError::Socket)?;
         let shutdown = ctx.shutdown.clone();
-        let stop = async move {
-            while !shutdown.is_set() {
-                tokio::time::sleep(Duration::from_millis(20)).await;
-            }
-        };
+        let stop = hrc_comms::server::until(move || shutdown.is_set());
         rt.spawn(hrc_comms::server::serve(listener, limits, service, stop))
     };
     Ok(Panel { addr, stats, live, server, threads })
@@ -344,7 +341,10 @@ fn feed_thread(ctx: &NodeContext, feed: Feed) -> Result<JoinHandle<()>, PanelErr
                 {
                     n.state = pending.0.take().or(n.state.take());
                     n.mocap = pending.1.take().or(n.mocap.take());
-                    n.proposal = b.proposal().map(|p| (p.id, p.request.clone(), p.alternative.clone()));
+                    // Copied only when it is another one.
+                    if n.proposal.as_ref().map(|p| p.0) != b.proposal().map(|p| p.id) {
+                        n.proposal = b.proposal().map(|p| (p.id, p.request.clone(), p.alternative.clone()));
+                    }
                 }
             }
         })

@@ -28,9 +28,9 @@ use hrc_bus::now_utime;
 use hrc_config::{CellConfig, SolverChoice};
 use hrc_msgs::hrc;
 use hrc_node::NodeContext;
-use hrc_twin::predictor::{PredictionSpec, Predictor, Snapshot};
+use hrc_twin::predictor::{Predictor, Snapshot};
 use hrc_twin::render::{CellRenderer, Finish, LiveOverlay};
-use hrc_twin::twin_node::{TwinSync, alternative_spec, request_spec};
+use hrc_twin::twin_node::{TwinSync, alternative_spec};
 use hrc_twin::{RobotDynamics, Scene};
 use hyper::body::Bytes;
 
@@ -244,14 +244,19 @@ pub(crate) fn run(
     let cfg = &twin.cfg;
     let mut sync = TwinSync::new(cfg);
     let nominal: Vec<f64> = cfg.obstacles.iter().map(|o| o.clearance_m).collect();
+    // Without a proposal: the nominal zones and no path.
+    let bare = LiveOverlay { goal_m: None, clearance_m: nominal.clone(), path: Vec::new() };
     let mut traced: Option<Traced> = None;
     let mut next = Instant::now();
     let budget = setup.budget.clamp(0.01, 1.0);
     while !ctx.shutdown.is_set() {
         let now = now_utime();
-        let (state, frame, proposal) = {
+        // The proposal's id, and the proposal itself only when it is not the one traced.
+        let (state, frame, proposal_id, new_proposal) = {
             let mut n = newest.lock().unwrap_or_else(PoisonError::into_inner);
-            (n.state.take(), n.mocap.take(), n.proposal.clone())
+            let id = n.proposal.as_ref().map(|p| p.0);
+            let new = n.proposal.as_ref().filter(|p| traced.as_ref().is_none_or(|t| t.id != p.0)).cloned();
+            (n.state.take(), n.mocap.take(), id, new)
         };
         if let Some(s) = state {
             sync.on_state(&s, now);
@@ -266,22 +271,15 @@ pub(crate) fn run(
         let started = Instant::now();
         let cpu_before = cpu_ns(&threads);
         let snap = sync.snapshot();
-        let shown = match proposal {
-            None => {
-                traced = None;
-                LiveOverlay { goal_m: None, clearance_m: nominal.clone(), path: Vec::new() }
-            }
-            Some((id, _, _)) if traced.as_ref().is_some_and(|t| t.id == id) => {
-                traced.as_ref().map(|t| t.shown.clone()).unwrap_or_default()
-            }
-            Some((id, request, alternative)) => {
-                let shown = trace(&predictor, &snap, cfg, &request, &alternative, &nominal);
-                traced = Some(Traced { id, shown: shown.clone() });
-                shown
-            }
-        };
+        if proposal_id.is_none() {
+            traced = None;
+        }
+        if let Some((id, request, alternative)) = new_proposal {
+            traced = Some(Traced { id, shown: trace(&predictor, &snap, cfg, &request, &alternative, &nominal) });
+        }
+        let shown = traced.as_ref().map_or(&bare, |t| &t.shown);
         let rendered = Instant::now();
-        let picture = hrc_twin::render::live(&mut renderer, cfg, &snap, &shown);
+        let picture = hrc_twin::render::live(&mut renderer, cfg, &snap, shown);
         let render_ms = rendered.elapsed().as_secs_f64() * 1e3;
         let encoded = Instant::now();
         let png = picture
@@ -350,10 +348,9 @@ fn trace(
     alternative: &hrc::Alternative,
     nominal: &[f64],
 ) -> LiveOverlay {
-    let Ok(asked) = request_spec(cfg, request) else {
+    let Ok(spec) = alternative_spec(cfg, request, alternative) else {
         return LiveOverlay { goal_m: None, clearance_m: nominal.to_vec(), path: Vec::new() };
     };
-    let spec: PredictionSpec = alternative_spec(cfg, &asked, alternative);
     let path = match predictor.trace(snap, &spec) {
         Ok(t) => t.points.iter().map(|p| p.tcp_m).collect(),
         Err(e) => {

@@ -110,13 +110,19 @@ fn a_refused_configuration_names_the_field_and_its_value() {
     assert!(e.to_string().contains("max_joint_speed must be a positive number, is -1"), "{e}");
 }
 
-#[test]
-fn a_failed_upload_keeps_the_os_error_as_its_source() {
-    // A port bound and not listening, held for the whole test: a port freed at once can be taken
-    // by another test's server before the connection is tried.
+/// A loopback port that refuses connections for as long as the returned socket lives:
+/// bound, not listening. A port freed at once can be taken by another test's server
+/// before the connection is tried.
+fn refusing_port() -> (tokio::net::TcpSocket, std::net::SocketAddr) {
     let reserved = tokio::net::TcpSocket::new_v4().expect("socket");
     reserved.bind("127.0.0.1:0".parse().expect("addr")).expect("bind");
     let addr = reserved.local_addr().expect("addr");
+    (reserved, addr)
+}
+
+#[test]
+fn a_failed_upload_keeps_the_os_error_as_its_source() {
+    let (_reserved, addr) = refusing_port();
     let e = upload_script(addr, "def p():\nend\n", Duration::from_secs(1)).unwrap_err();
     assert!(matches!(e, ScriptError::Io(_)), "{e:?}");
     let source = std::error::Error::source(&e).expect("the OS error is the source");
@@ -148,9 +154,9 @@ fn upload_sends_the_text_and_closes() {
     });
     upload_script(addr, "textmsg(\"hi\")", Duration::from_secs(5)).expect("upload");
     assert_eq!(receiver.join().expect("receiver"), "textmsg(\"hi\")\n");
-    let closed = tokio::net::TcpSocket::new_v4().expect("socket");
-    closed.bind("127.0.0.1:0".parse().expect("addr")).expect("bind");
-    let closed = closed.local_addr().expect("addr");
+    // Held until the end of the test (the socket shadowed by its address was dropped at
+    // once, freeing the port).
+    let (_reserved, closed) = refusing_port();
     assert!(matches!(upload_script(closed, "x", Duration::from_millis(500)), Err(ScriptError::Io(_))));
 }
 

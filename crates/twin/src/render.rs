@@ -175,14 +175,7 @@ impl CellRenderer {
     ) -> Result<Self, RenderError> {
         let mut model = scene.compile()?;
         if finish == Finish::Draft {
-            // SAFETY: `light_castshadow` has `nlight` entries in a model this renderer
-            // owns; nothing else reads it yet.
-            unsafe {
-                let m = model.ffi_mut();
-                for i in 0..usize::try_from(m.nlight).unwrap_or(0) {
-                    *m.light_castshadow.add(i) = false;
-                }
-            }
+            model.light_castshadow_mut().fill(false);
         }
         let index = CellIndex::resolve(&mut model)?;
         let global = &model.ffi().vis.global;

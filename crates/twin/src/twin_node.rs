@@ -307,25 +307,22 @@ pub fn request_spec(cfg: &CellConfig, req: &hrc::PredictionRequest) -> Result<Pr
     })
 }
 
-/// The request `asked` with the limits of `alt`, an alternative of its result on the wire
-/// ([`result_msg`]'s `clearance:BODY` and `speed_scale` limits), and no search: what
-/// [`Predictor::trace`] runs to give that alternative's path (as
-/// [`crate::predictor::Alternative::spec`] does for one in memory). A limit the message
-/// does not carry keeps the value asked.
-pub fn alternative_spec(cfg: &CellConfig, asked: &PredictionSpec, alt: &hrc::Alternative) -> PredictionSpec {
-    let value = |name: &str| alt.limits.iter().find(|l| l.name == name).map(|l| l.value).filter(|v| v.is_finite());
-    let clearance_m = cfg
-        .obstacles
-        .iter()
-        .zip(&asked.clearance_m)
-        .map(|(o, asked)| value(&format!("clearance:{}", o.body)).unwrap_or(*asked))
-        .collect();
-    PredictionSpec {
-        clearance_m,
-        speed_scale: value("speed_scale").unwrap_or(asked.speed_scale),
-        allow_relaxation: false,
-        ..asked.clone()
-    }
+/// What the robot would run if `alt`, an alternative of the result for `request`, were
+/// accepted: the request's task with the alternative's limits and speed (as the decision
+/// layer issues it) under the same task rules, and no search. [`Predictor::trace`] of it
+/// gives the path that alternative verified (as [`crate::predictor::Alternative::spec`]
+/// does for one in memory).
+pub fn alternative_spec(
+    cfg: &CellConfig,
+    request: &hrc::PredictionRequest,
+    alt: &hrc::Alternative,
+) -> Result<PredictionSpec, RequestRefusal> {
+    let mut accepted = request.clone();
+    accepted.task.limits.clone_from(&alt.limits);
+    accepted.task.num_limits = alt.num_limits;
+    accepted.task.speed_scale = alt.speed_scale;
+    accepted.allow_relaxation = false;
+    request_spec(cfg, &accepted)
 }
 
 /// Answers one request from the synchronised state.
