@@ -7,6 +7,12 @@
 //! then the proposal at the blocked place — shown in the page with its path drawn in the
 //! live view, screenshotted — and Yes, after which the job ends 3 of 3.
 //!
+//! The cell, Chromium and the live view share the machine's cores, so nothing here waits
+//! a fixed time for the cell: Stop is clicked once the arm is commanded to move, and a
+//! step the twin could not check because its state was late is asked for again (see
+//! `continue_to_execute`). What the robot said and every check's outcome are printed,
+//! so a failed run shows why.
+//!
 //! Without Chromium the test says so and passes; `.ci/run` installs it and sets
 //! `HRC_BROWSER_REQUIRED`, under which a missing browser fails the test.
 
@@ -134,6 +140,45 @@ fn look(png_bytes: &[u8], rect: Option<[usize; 4]>) -> (usize, usize) {
     (path, colours.len())
 }
 
+/// Clicks Continue until the decision layer executes the step. The simulated cell, the
+/// browser and the live view share two cores: when the twin could not check the step
+/// because its synchronised state was late (a refusal for a stale twin) or the check
+/// timed out, the robot says so and waits, and the test asks again, as an operator
+/// would — at most three times. Any other outcome fails the test.
+fn continue_to_execute(
+    b: &mut Browser,
+    states: &Subscription<hrc::DecisionState>,
+    checks: &Subscription<hrc::PredictionResult>,
+) {
+    while checks.try_recv().is_some() {}
+    for attempt in 1..=3 {
+        b.click("button[data-say='continue']");
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let mut left_idle = false;
+        let last = loop {
+            assert!(Instant::now() < deadline, "no motion within 20 s of Continue (attempt {attempt})");
+            let Ok(Some(Ok(s))) = states.recv_timeout(Duration::from_millis(50)) else { continue };
+            match s.msg.state {
+                hrc::DecisionState::STATE_EXECUTE => return,
+                hrc::DecisionState::STATE_IDLE if left_idle => break s.msg,
+                hrc::DecisionState::STATE_IDLE => {}
+                _ => left_idle = true,
+            }
+        };
+        let mut refusal = None;
+        while let Some(Ok(r)) = checks.try_recv() {
+            refusal = (!r.msg.feasible).then(|| (r.msg.reason_code, r.msg.reason.clone()));
+        }
+        match refusal {
+            None | Some((hrc::PredictionResult::REASON_STALE_TWIN, _)) => {
+                eprintln!("attempt {attempt}: the step was not checked ({refusal:?}); {:?}", last.detail);
+            }
+            Some(other) => panic!("the twin refused the step: {other:?}; {:?}", last.detail),
+        }
+    }
+    panic!("three Continues, and the twin never checked the step");
+}
+
 /// The live frame the panel serves now, with its token.
 fn frame(addr: std::net::SocketAddr) -> Vec<u8> {
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
@@ -179,8 +224,31 @@ fn the_paper_job_clicked_through_the_panel_stop_then_yes_ends_3_of_3() {
     let states = lcm.subscribe::<hrc::DecisionState>(channels::DECISION_STATE, 1 << 14).expect("sub");
     let requests = lcm.subscribe::<hrc::OperatorRequest>(channels::OPERATOR_REQUEST, 256).expect("sub");
     let running = start_cell(opts, &lcm, &stop).expect("the cell comes up");
-    let mut b = Browser::start(&chromium);
     let t0 = Instant::now();
+    // What the robot said, and why a check or a motion failed: in the output of a failed run.
+    let said = lcm.subscribe::<hrc::RobotUtterance>(channels::ROBOT_UTTERANCE, 256).expect("sub");
+    let results = lcm.subscribe::<hrc::PredictionResult>(channels::PREDICTION_RESULT, 256).expect("sub");
+    let checks = lcm.subscribe::<hrc::PredictionResult>(channels::PREDICTION_RESULT, 256).expect("sub");
+    let tracing = stop.clone();
+    let trace = std::thread::spawn(move || {
+        while !tracing.is_set() {
+            let at = || t0.elapsed().as_secs_f64();
+            if let Ok(Some(Ok(u))) = said.recv_timeout(Duration::from_millis(20)) {
+                eprintln!("robot,        {:5.1} s: {:?}", at(), u.msg.text);
+            }
+            while let Some(Ok(r)) = results.try_recv() {
+                let r = r.msg;
+                eprintln!(
+                    "twin,         {:5.1} s: feasible {} {:?}, {:.0} ms",
+                    at(),
+                    r.feasible,
+                    r.reason,
+                    r.wall_time_ms
+                );
+            }
+        }
+    });
+    let mut b = Browser::start(&chromium);
     let step = |what: &str| eprintln!("panel test, {:5.1} s: {what}", t0.elapsed().as_secs_f64());
 
     b.send(json!({ "op": "goto", "url": format!("http://{panel}/#token={TOKEN}") }));
@@ -190,28 +258,45 @@ fn the_paper_job_clicked_through_the_panel_stop_then_yes_ends_3_of_3() {
     assert_eq!(b.eval("document.getElementById('stop').disabled"), false);
     assert_eq!(b.eval("document.getElementById('yes').disabled"), true);
     step("the page shows the cell at its start");
+    // The live view renders at idle priority: on a busy machine its first frame can take
+    // seconds, and the frame compared with the proposal's must be one from before it.
+    b.wait("/frame \\d+/.test(document.getElementById('view-caption').textContent)", 60.0);
+    step("the live view has its first frame");
 
     b.click("button[data-say='start the job']");
     wait_phase(&states, hrc::DecisionState::STATE_IDLE, 30.0);
-    b.click("button[data-say='continue']");
-    wait_phase(&states, hrc::DecisionState::STATE_EXECUTE, 20.0);
-    std::thread::sleep(Duration::from_millis(500));
-    step("part 1 under way; Stop");
-
-    // Stop during the motion: tasks and commands in one queue, in bus order.
+    // Tasks and commands in one queue, in bus order, from before the motion starts.
     let bus: Subscription<AnyOnChannel> =
         lcm.subscribe_as("HRC_ACTIVE_TASK|HRC_JOINT_VELOCITY_COMMAND", 1 << 16).expect("sub");
+    continue_to_execute(&mut b, &states, &checks);
+    // Stop during the motion: once the arm is commanded to move. The simulated cell
+    // shares two cores with the browser, and the controller holds zero while the robot's
+    // state is late, so a fixed wait does not tell that the arm moves.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut moving_commands = 0;
+    while moving_commands < 10 {
+        assert!(
+            Instant::now() < deadline,
+            "the arm was commanded to move within 20 s of the motion ({moving_commands})"
+        );
+        if let Ok(Some(m)) = bus.recv_timeout(Duration::from_millis(50))
+            && let AnyMessage::JointVelocityCommand(cmd) = m.expect("decodable").msg.0
+        {
+            moving_commands += usize::from(cmd.qd_radps.iter().any(|v| *v != 0.0));
+        }
+    }
+    step("part 1 under way; Stop");
     b.click("#stop");
     wait_phase(&states, hrc::DecisionState::STATE_STOPPED, 5.0);
     std::thread::sleep(Duration::from_millis(300));
-    let (mut stop_id, mut moving_before, mut nonzero_after, mut zero_after) = (None, false, 0, 0);
+    let (mut stop_id, mut nonzero_after, mut zero_after) = (None, 0, 0);
     while let Some(m) = bus.try_recv() {
         match m.expect("decodable").msg.0 {
             AnyMessage::ActiveTask(t) if t.kind == hrc::ActiveTask::KIND_NONE => stop_id = Some(t.task_id),
             AnyMessage::JointVelocityCommand(cmd) => {
                 let moving = cmd.qd_radps.iter().any(|v| *v != 0.0);
                 match stop_id {
-                    None => moving_before |= moving,
+                    None => {}
                     Some(_) if moving => nonzero_after += 1,
                     Some(_) => zero_after += 1,
                 }
@@ -221,12 +306,11 @@ fn the_paper_job_clicked_through_the_panel_stop_then_yes_ends_3_of_3() {
     }
     drop(bus);
     step(&format!("Stop: {nonzero_after} moving command(s) after the stop task, then {zero_after} zero"));
-    assert!(moving_before, "the arm was moving when Stop was clicked");
     assert!(stop_id.is_some(), "the stop task was published");
     assert!(nonzero_after <= 2, "{nonzero_after} moving commands after the stop");
     assert!(zero_after > 50, "zero from then on ({zero_after})");
 
-    b.click("button[data-say='continue']");
+    continue_to_execute(&mut b, &states, &checks);
     let before = frame(panel);
     b.wait("!document.getElementById('proposal').hidden && !document.getElementById('yes').disabled", 120.0);
     let proposed = wait_phase(&states, hrc::DecisionState::STATE_PROPOSE, 5.0);
@@ -269,6 +353,7 @@ fn the_paper_job_clicked_through_the_panel_stop_then_yes_ends_3_of_3() {
     step("job end, 3 of 3");
     drop(b);
     stop.set();
+    trace.join().expect("the trace ends");
     let report = running.join().expect("the cell ran");
     let d = report.decision.expect("the decision layer ran here");
     assert_eq!(d.done, vec![true, true, true]);
