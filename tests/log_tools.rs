@@ -60,8 +60,25 @@ fn total_line(stdout: &str) -> u64 {
 fn a_recorded_run_exports_to_mcap_that_independent_readers_read_field_for_field() {
     let dir = util::tempdir("export");
     let log = record_a_reach(&dir, 17694);
-    let project_events = events(&log).iter().filter(|(_, c)| c.starts_with("HRC_")).count();
-    assert!(project_events > 3000, "a 2 s reach at 500 Hz: {project_events} events");
+    // A real run: the plant's states, the controller's commands and statuses, the mocap
+    // and the task. How many of each lcm-logger keeps of a run ten times faster than real
+    // time depends on the CPU it gets (here about 1,140 states of the reach on an idle
+    // machine, as few as 794 with both cores busy), not on the export, which must then
+    // account for every event kept.
+    let mut counts = std::collections::BTreeMap::new();
+    for (_, channel) in events(&log) {
+        *counts.entry(channel).or_insert(0usize) += 1;
+    }
+    for (channel, least) in [
+        ("HRC_UR10E_STATE", 200),
+        ("HRC_JOINT_VELOCITY_COMMAND", 200),
+        ("HRC_CONTROL_STATUS", 200),
+        ("HRC_MOCAP", 40),
+        ("HRC_ACTIVE_TASK", 1),
+    ] {
+        assert!(counts.get(channel).is_some_and(|n| *n >= least), "at least {least} of {channel}: {counts:?}");
+    }
+    let project_events: usize = counts.iter().filter(|(c, _)| c.starts_with("HRC_")).map(|(_, n)| n).sum();
     let mcap = dir.join("reach.mcap");
     let out = hrc(&["log", "export", &log.display().to_string(), "--mcap", &mcap.display().to_string()]);
     assert!(out.status.success(), "{}", text(&out.stderr));
@@ -171,10 +188,14 @@ fn validate_prints_the_episodes_as_json_and_writes_their_series() {
     let csv = std::fs::read_to_string(out_dir.join("episode-001-task-1.csv")).expect("the episode's series");
     let mut lines = csv.lines();
     assert!(lines.next().is_some_and(|h| h.starts_with("t_s,predicted_goal_error_m,actual_goal_error_m")), "{csv}");
-    // One row per recorded state of the 2.3 s motion (1,139 states; lcm-logger may drop a
-    // few of a run ten times faster than real time).
+    // One row per recorded state of the 2.3 s motion (1,139 states). The run goes ten
+    // times faster than real time and lcm-logger, another process, drops some of it: a
+    // few to 8 % when it has a core, up to 40 % here when both cores were busy. So the
+    // rows are the recorded states, less at most two outside the motion (one in every run
+    // here), whatever the logger kept.
     let rows = lines.count();
-    assert!((900..=1139).contains(&rows), "{rows} rows");
+    let states = events(&log).iter().filter(|(_, c)| c == "HRC_UR10E_STATE").count();
+    assert!((200..=1139).contains(&rows) && rows <= states && states - rows <= 2, "{rows} rows of {states} states");
 
     // Another project's log: the message says what is missing and what is there.
     let other = dir.join("other.lcmlog");
