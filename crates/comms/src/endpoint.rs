@@ -20,7 +20,7 @@ use tokio::net::TcpListener;
 use crate::alexa::{self, AlexaRequest, RequestKind};
 use crate::gateway::{Ask, BusGateway};
 use crate::intents;
-use crate::server::{Body, BodyError, Limits, Service, read_body};
+use crate::server::{Body, Limits, Service, read_body};
 
 /// How the endpoint behaves.
 pub struct EndpointConfig {
@@ -197,12 +197,7 @@ async fn handle(shared: Arc<Shared>, req: Request<Incoming>) -> Response<Body> {
         Ok(b) => b,
         Err(e) => {
             s.stats.bad_requests.fetch_add(1, Ordering::Relaxed);
-            let why = match e {
-                BodyError::TimedOut => "the body was not received in time",
-                BodyError::TooLarge => "the body is too large",
-                BodyError::Unreadable => "the body could not be read",
-            };
-            return refuse(e.status(), why);
+            return refuse(e.status(), &e.reason("the body"));
         }
     };
     let envelope = match &s.cfg.verifier {

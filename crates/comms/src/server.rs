@@ -95,6 +95,15 @@ impl BodyError {
             BodyError::TimedOut => http::StatusCode::REQUEST_TIMEOUT,
         }
     }
+
+    /// The sentence that answers it, about `what` ("the body", "the action").
+    pub fn reason(self, what: &str) -> String {
+        match self {
+            BodyError::TooLarge => format!("{what} is too large"),
+            BodyError::Unreadable => format!("{what} could not be read"),
+            BodyError::TimedOut => format!("{what} was not received in time"),
+        }
+    }
 }
 
 /// A request's whole body: at most `max_bytes`, read within `timeout` (the headers have a

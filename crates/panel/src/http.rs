@@ -20,7 +20,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
-use hrc_comms::server::{Body, BodyError, Service, read_body};
+use hrc_comms::server::{Body, Service, read_body};
 use hrc_comms::{Ask, BusGateway};
 use http::{HeaderMap, HeaderValue, Method, Request, Response, StatusCode, header};
 use http_body_util::Full;
@@ -236,14 +236,7 @@ impl PanelService {
         }
         let body = match read_body(req.into_body(), MAX_ACTION_BYTES, self.read_timeout).await {
             Ok(b) => b,
-            Err(e) => {
-                let why = match e {
-                    BodyError::TimedOut => "the action was not received in time",
-                    BodyError::TooLarge => "the action is too large",
-                    BodyError::Unreadable => "the action could not be read",
-                };
-                return error(e.status(), why);
-            }
+            Err(e) => return error(e.status(), &e.reason("the action")),
         };
         let Ok(v) = serde_json::from_slice::<Value>(&body) else {
             return error(StatusCode::BAD_REQUEST, "the action is not JSON");
