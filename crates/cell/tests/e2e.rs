@@ -18,7 +18,7 @@ use hrc_msgs::{AnyMessage, channels, hrc};
 use hrc_node::Shutdown;
 
 mod common;
-use common::wait_phase;
+use common::{continue_to_execute, wait_phase};
 
 /// One pick and one place; the TurtleBot stands beside the place from the start, so the
 /// place needs a relaxation.
@@ -189,12 +189,14 @@ fn no_returns_to_idle_and_continue_asks_again() {
 fn stop_commands_zero_within_two_control_periods() {
     let mut c = Cell::start(Mode::Bidirectional);
     let states = c.lcm.subscribe::<hrc::DecisionState>(channels::DECISION_STATE, 4096).expect("sub");
+    let checks = c.lcm.subscribe::<hrc::PredictionResult>(channels::PREDICTION_RESULT, 256).expect("sub");
     start_job(&mut c, &states);
-    c.say(names::CONTINUE, &[]);
     // Tasks and commands in one queue, in bus order.
     let bus: Subscription<AnyOnChannel> =
         c.lcm.subscribe_as("HRC_ACTIVE_TASK|HRC_JOINT_VELOCITY_COMMAND", 1 << 16).expect("sub");
-    wait_phase(&states, hrc::DecisionState::STATE_EXECUTE, 10.0);
+    continue_to_execute(&states, &checks, || {
+        c.say(names::CONTINUE, &[]);
+    });
     std::thread::sleep(Duration::from_millis(500));
     let (status, text, open) = c.say(names::STOP, &[]);
     assert_eq!((status, text.as_str(), open), (200, "Stopped.", false));
@@ -239,9 +241,11 @@ fn stop_commands_zero_within_two_control_periods() {
 fn a_request_while_executing_is_queued() {
     let mut c = Cell::start(Mode::Bidirectional);
     let states = c.lcm.subscribe::<hrc::DecisionState>(channels::DECISION_STATE, 4096).expect("sub");
+    let checks = c.lcm.subscribe::<hrc::PredictionResult>(channels::PREDICTION_RESULT, 256).expect("sub");
     start_job(&mut c, &states);
-    c.say(names::CONTINUE, &[]);
-    wait_phase(&states, hrc::DecisionState::STATE_EXECUTE, 10.0);
+    continue_to_execute(&states, &checks, || {
+        c.say(names::CONTINUE, &[]);
+    });
     let (status, text, _) = c.say(names::DO_TASK, &[(names::SLOT_TASK, "2")]);
     assert_eq!(status, 200);
     assert_eq!(text, "I will do part 2 after the current move.");

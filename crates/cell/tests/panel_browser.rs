@@ -30,7 +30,7 @@ use hrc_node::Shutdown;
 use serde_json::{Value, json};
 
 mod common;
-use common::wait_phase;
+use common::{continue_to_execute, wait_phase};
 
 const TOKEN: &str = "panel-test-token-0123456789";
 
@@ -140,45 +140,6 @@ fn look(png_bytes: &[u8], rect: Option<[usize; 4]>) -> (usize, usize) {
     (path, colours.len())
 }
 
-/// Clicks Continue until the decision layer executes the step. The simulated cell, the
-/// browser and the live view share two cores: when the twin could not check the step
-/// because its synchronised state was late (a refusal for a stale twin) or the check
-/// timed out, the robot says so and waits, and the test asks again, as an operator
-/// would — at most three times. Any other outcome fails the test.
-fn continue_to_execute(
-    b: &mut Browser,
-    states: &Subscription<hrc::DecisionState>,
-    checks: &Subscription<hrc::PredictionResult>,
-) {
-    while checks.try_recv().is_some() {}
-    for attempt in 1..=3 {
-        b.click("button[data-say='continue']");
-        let deadline = Instant::now() + Duration::from_secs(20);
-        let mut left_idle = false;
-        let last = loop {
-            assert!(Instant::now() < deadline, "no motion within 20 s of Continue (attempt {attempt})");
-            let Ok(Some(Ok(s))) = states.recv_timeout(Duration::from_millis(50)) else { continue };
-            match s.msg.state {
-                hrc::DecisionState::STATE_EXECUTE => return,
-                hrc::DecisionState::STATE_IDLE if left_idle => break s.msg,
-                hrc::DecisionState::STATE_IDLE => {}
-                _ => left_idle = true,
-            }
-        };
-        let mut refusal = None;
-        while let Some(Ok(r)) = checks.try_recv() {
-            refusal = (!r.msg.feasible).then(|| (r.msg.reason_code, r.msg.reason.clone()));
-        }
-        match refusal {
-            None | Some((hrc::PredictionResult::REASON_STALE_TWIN, _)) => {
-                eprintln!("attempt {attempt}: the step was not checked ({refusal:?}); {:?}", last.detail);
-            }
-            Some(other) => panic!("the twin refused the step: {other:?}; {:?}", last.detail),
-        }
-    }
-    panic!("three Continues, and the twin never checked the step");
-}
-
 /// The live frame the panel serves now, with its token.
 fn frame(addr: std::net::SocketAddr) -> Vec<u8> {
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
@@ -268,7 +229,7 @@ fn the_paper_job_clicked_through_the_panel_stop_then_yes_ends_3_of_3() {
     // Tasks and commands in one queue, in bus order, from before the motion starts.
     let bus: Subscription<AnyOnChannel> =
         lcm.subscribe_as("HRC_ACTIVE_TASK|HRC_JOINT_VELOCITY_COMMAND", 1 << 16).expect("sub");
-    continue_to_execute(&mut b, &states, &checks);
+    continue_to_execute(&states, &checks, || b.click("button[data-say='continue']"));
     // Stop during the motion: once the arm is commanded to move. The simulated cell
     // shares two cores with the browser, and the controller holds zero while the robot's
     // state is late, so a fixed wait does not tell that the arm moves.
@@ -310,7 +271,7 @@ fn the_paper_job_clicked_through_the_panel_stop_then_yes_ends_3_of_3() {
     assert!(nonzero_after <= 2, "{nonzero_after} moving commands after the stop");
     assert!(zero_after > 50, "zero from then on ({zero_after})");
 
-    continue_to_execute(&mut b, &states, &checks);
+    continue_to_execute(&states, &checks, || b.click("button[data-say='continue']"));
     let before = frame(panel);
     b.wait("!document.getElementById('proposal').hidden && !document.getElementById('yes').disabled", 120.0);
     let proposed = wait_phase(&states, hrc::DecisionState::STATE_PROPOSE, 5.0);
